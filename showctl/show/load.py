@@ -1,0 +1,721 @@
+"""Loading and validating show files: YAML with line numbers -> pydantic -> cross checks -> Show.
+
+Every problem becomes one line ``FILE:LINE: field.path: expected ..., got ...``; all problems of a
+file are reported together (up to ``MAX_ERRORS``), sorted by line, in one ``ShowFileError``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pydantic
+import yaml
+
+from showctl.errors import ShowFileError
+from showctl.frames import GeoOrigin
+from showctl.show import schema as S
+from showctl.show.model import (
+    AnchoringSpec,
+    AvoidanceSpec,
+    ControllerSpec,
+    DroneSpec,
+    GeofenceSpec,
+    GraphSpec,
+    Keyframe,
+    LimitsSpec,
+    SafetySpec,
+    Show,
+)
+from showctl.show.reference import Lights, Reference, Sinusoid
+from showctl.show.shapes import shape_offsets
+from showctl.show.topology import (
+    build_edges,
+    is_strongly_connected,
+    unreached_from,
+    unreaching_to,
+)
+from showctl.show.yamlnodes import LinedDocument, Path, load_with_lines
+
+MAX_ERRORS = 50
+MAX_BYTES = 64 * 1024 * 1024
+
+# what a union-typed field expects, in words (pydantic reports one error per union member)
+_UNION_EXPECT = {
+    "drones": "a drone count (integer >= 1) or a list of {id, sysid, start}",
+    "amplitude_m": "one [x, y(, z)] row for all drones or one row per drone",
+    "phase_deg": "a number or one number per drone",
+    "rgb": "[r, g, b] for all drones or one [r, g, b] row per drone",
+    "pinned": "'all' or a list of drone numbers",
+}
+
+
+def _fmt_path(path: Path) -> str:
+    out = ""
+    for p in path:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out += ("." if out else "") + str(p)
+    return out or "(top level)"
+
+
+def _short(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+class _Errors:
+    """Collects ``(line, message)`` pairs for one file."""
+
+    def __init__(self, fname: str, doc: LinedDocument | None) -> None:
+        self.fname = fname
+        self.doc = doc
+        self.items: list[tuple[int, str]] = []
+
+    def add(self, path: Path, message: str, *, key: bool = False) -> None:
+        line = 0
+        if self.doc is not None:
+            line = self.doc.key_line(path) if key else self.doc.line_of(path)
+        self.items.append((line, f"{_fmt_path(path)}: {message}"))
+
+    def raise_if_any(self) -> None:
+        if not self.items:
+            return
+        seen: set[tuple[int, str]] = set()
+        lines: list[str] = []
+        for line, msg in sorted(self.items, key=lambda x: x[0]):
+            if (line, msg) in seen:
+                continue
+            seen.add((line, msg))
+            where = f"{self.fname}:{line}" if line else self.fname
+            lines.append(f"{where}: {msg}")
+        if len(lines) > MAX_ERRORS:
+            extra = len(lines) - MAX_ERRORS
+            lines = lines[:MAX_ERRORS] + [f"{self.fname}: ... and {extra} more errors"]
+        raise ShowFileError(lines)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_show_text(path: str | os.PathLike[str]) -> str:
+    """Read a show file as text, with one-line errors for missing, directory and binary files."""
+    fname = os.fspath(path)
+    if not os.path.exists(fname):
+        raise ShowFileError([f"{fname}: no such file: expected a show file (YAML)"])
+    if os.path.isdir(fname):
+        raise ShowFileError([f"{fname}: is a directory: expected a show file (YAML)"])
+    try:
+        with open(fname, "rb") as f:
+            data = f.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise ShowFileError([f"{fname}: cannot read: {exc.strerror}"]) from None
+    if len(data) > MAX_BYTES:
+        raise ShowFileError([f"{fname}: larger than {MAX_BYTES // 2**20} MiB: not a show file"])
+    if b"\x00" in data:
+        raise ShowFileError([f"{fname}: binary file: expected a UTF-8 text YAML show file"])
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ShowFileError(
+            [f"{fname}: byte {exc.start} is not UTF-8: expected a UTF-8 text YAML show file"]
+        ) from None
+
+
+def load_show(path: str | os.PathLike[str]) -> Show:
+    """Load and validate a show file.
+
+    Raises
+    ------
+    ShowFileError
+        With one line per problem, ``FILE:LINE: field.path: message``, sorted by line.
+    """
+    fname = os.fspath(path)
+    text = read_show_text(fname)
+    try:
+        doc = load_with_lines(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else 1
+        problem = (exc.problem or exc.context or "invalid YAML").strip()
+        raise ShowFileError([f"{fname}:{line}: YAML syntax error: {problem}"]) from None
+    except yaml.YAMLError as exc:
+        raise ShowFileError([f"{fname}: YAML error: {str(exc).splitlines()[0]}"]) from None
+    except RecursionError:
+        raise ShowFileError([f"{fname}: YAML nested too deeply"]) from None
+    if doc.data is None:
+        raise ShowFileError([f"{fname}:1: file is empty: expected a YAML mapping (a show)"])
+    return _validate(doc.data, fname, doc)
+
+
+def load_show_dict(mapping: Any, path: str = "<dict>") -> Show:
+    """Validate an in-memory show mapping (for overrides such as ``sweep --set``)."""
+    return _validate(mapping, path, None)
+
+
+# --------------------------------------------------------------------------- pydantic
+
+
+def _walk_loc(data: Any, loc: tuple[Any, ...], etype: str) -> Path:
+    """Strip pydantic's union-member tags from ``loc``, keeping only real data keys."""
+    out: list[str | int] = []
+    cur = data
+    for i, el in enumerate(loc):
+        last = i == len(loc) - 1
+        if isinstance(cur, dict):
+            if el in cur:
+                out.append(el)
+                cur = cur[el]
+            elif last and etype in ("missing", "extra_forbidden"):
+                out.append(el)
+        elif isinstance(cur, list):
+            if isinstance(el, int) and 0 <= el < len(cur):
+                out.append(el)
+                cur = cur[el]
+        else:
+            break
+    return tuple(out)
+
+
+def _expect(err: dict[str, Any]) -> str:
+    t = err["type"]
+    ctx = err.get("ctx") or {}
+    inp = err.get("input")
+    got = f", got {_short(inp)}"
+    table: dict[str, Callable[[], str]] = {
+        "float_parsing": lambda: "expected a number" + got,
+        "float_type": lambda: "expected a number" + got,
+        "finite_number": lambda: "expected a finite number" + got,
+        "int_parsing": lambda: "expected an integer" + got,
+        "int_type": lambda: "expected an integer" + got,
+        "int_from_float": lambda: "expected an integer" + got,
+        "bool_type": lambda: "expected true or false" + got,
+        "bool_parsing": lambda: "expected true or false" + got,
+        "string_type": lambda: "expected a string" + got,
+        "list_type": lambda: "expected a list" + got,
+        "dict_type": lambda: "expected a mapping" + got,
+        "model_type": lambda: "expected a mapping" + got,
+        "model_attributes_type": lambda: "expected a mapping" + got,
+        "greater_than": lambda: f"expected a number > {ctx.get('gt')}" + got,
+        "greater_than_equal": lambda: f"expected a number >= {ctx.get('ge')}" + got,
+        "less_than": lambda: f"expected a number < {ctx.get('lt')}" + got,
+        "less_than_equal": lambda: f"expected a number <= {ctx.get('le')}" + got,
+        "literal_error": lambda: f"expected one of {ctx.get('expected')}" + got,
+        "too_short": lambda: f"expected at least {ctx.get('min_length')} item(s)" + got,
+        "missing": lambda: "missing required key",
+    }
+    f = table.get(t)
+    return f() if f else f"{err.get('msg', 'invalid value')}{got}"
+
+
+def _pydantic_errors(exc: pydantic.ValidationError, data: Any, errs: _Errors) -> None:
+    by_path: dict[Path, list[dict[str, Any]]] = {}
+    for e in exc.errors():
+        path = _walk_loc(data, tuple(e["loc"]), e["type"])
+        by_path.setdefault(path, []).append(dict(e))
+    for path, items in by_path.items():
+        types = {e["type"] for e in items}
+        if "extra_forbidden" in types:
+            key = path[-1] if path else "?"
+            allowed = _allowed_keys(path[:-1])
+            hint = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
+            extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+            if allowed and not hint:
+                extra = f" (expected one of: {', '.join(allowed)})"
+            errs.add(path, f"unknown key '{key}'{extra}", key=True)
+            continue
+        if "missing" in types:
+            errs.add(path[:-1] if path else path, f"missing required key '{path[-1]}'")
+            continue
+        name = next((p for p in reversed(path) if isinstance(p, str)), "")
+        if len(items) > 1 and name in _UNION_EXPECT:
+            errs.add(path, f"expected {_UNION_EXPECT[name]}, got {_short(items[0].get('input'))}")
+        else:
+            errs.add(path, _expect(items[0]))
+
+
+_MODELS_BY_KEY: dict[str, type[pydantic.BaseModel]] = {
+    "graph": S.GraphModel,
+    "controller": S.ControllerModel,
+    "avoidance": S.AvoidanceModel,
+    "anchoring": S.AnchoringModel,
+    "limits": S.LimitsModel,
+    "formations": S.KeyframeModel,
+    "shape": S.ShapeModel,
+    "motions": S.SinusoidModel,
+    "lights": S.LightKeyModel,
+    "origin": S.OriginModel,
+    "safety": S.SafetyModel,
+    "geofence": S.GeofenceModel,
+    "drones": S.DroneEntry,
+}
+
+
+def _allowed_keys(parent: Path) -> list[str]:
+    names = [p for p in parent if isinstance(p, str)]
+    model: type[pydantic.BaseModel] = S.ShowFile
+    if names:
+        model = _MODELS_BY_KEY.get(names[-1], S.ShowFile)
+    return list(model.model_fields)
+
+
+# --------------------------------------------------------------------------- cross checks
+
+
+def _rows(
+    value: list[list[float]], n: int | None, path: Path, errs: _Errors, what: str
+) -> np.ndarray | None:
+    """Rows of 2 or 3 coordinates -> (len, 3) array with z = 0 for 2D rows; None on error."""
+    ok = True
+    if n is not None and len(value) != n:
+        errs.add(path, f"expected {n} rows ({what}), got {len(value)}")
+        ok = False
+    for i, row in enumerate(value):
+        if len(row) not in (2, 3):
+            errs.add(path + (i,), f"expected 2 or 3 coordinates [x, y(, z)], got {len(row)}")
+            ok = False
+    if not ok:
+        return None
+    arr = np.zeros((len(value), 3))
+    for i, row in enumerate(value):
+        arr[i, : len(row)] = row
+    return arr
+
+
+def _point(value: list[float], path: Path, errs: _Errors) -> np.ndarray | None:
+    if len(value) not in (2, 3):
+        errs.add(path, f"expected 2 or 3 coordinates [x, y(, z)], got {len(value)}")
+        return None
+    p = np.zeros(3)
+    p[: len(value)] = value
+    return p
+
+
+def _increasing(times: list[float], base: Path, errs: _Errors, duration: float, what: str) -> bool:
+    ok = True
+    for i, t in enumerate(times):
+        if i and t <= times[i - 1]:
+            errs.add(
+                base + (i, "t"),
+                f"expected {what} times strictly increasing, got {t:g} after {times[i - 1]:g}",
+            )
+            ok = False
+        if t > duration:
+            errs.add(base + (i, "t"), f"expected a time <= duration_s ({duration:g}), got {t:g}")
+            ok = False
+    return ok
+
+
+def _validate(data: Any, fname: str, doc: LinedDocument | None) -> Show:
+    errs = _Errors(fname, doc)
+    if doc is not None:
+        for path, _line in doc.duplicates:
+            errs.add(path, "duplicate key", key=True)
+    if not isinstance(data, dict):
+        kind = type(data).__name__
+        raise ShowFileError(
+            [f"{fname}:1: expected a mapping (a show) at the top level, got {kind}"]
+        )
+    try:
+        m = S.ShowFile.model_validate(data)
+    except pydantic.ValidationError as exc:
+        _pydantic_errors(exc, data, errs)
+        errs.raise_if_any()
+        raise  # pragma: no cover - an error always yields a message
+    errs.raise_if_any()  # duplicate keys
+    show = _build(m, data, fname, errs)
+    errs.raise_if_any()
+    assert show is not None
+    return show
+
+
+def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Show | None:
+    # ---- drones
+    drones: list[DroneSpec] = []
+    if isinstance(m.drones, int):
+        n = m.drones
+        drones = [DroneSpec(id=i + 1) for i in range(n)]
+    else:
+        n = len(m.drones)
+        if n == 0:
+            errs.add(("drones",), "expected at least one drone, got an empty list")
+            return None
+        seen: dict[tuple[int, int], int] = {}
+        for i, d in enumerate(m.drones):
+            p: Path = ("drones", i)
+            if d.id != i + 1:
+                errs.add(
+                    p + ("id",),
+                    f"expected id {i + 1} (drones are numbered 1..N in order), got {d.id}",
+                )
+            start = _point(d.start, p + ("start",), errs) if d.start is not None else None
+            if d.sysid is not None:
+                key = (d.network, d.sysid)
+                if key in seen:
+                    errs.add(
+                        p + ("sysid",),
+                        f"expected a unique sysid per network, {d.sysid} is also drone {seen[key]}",
+                    )
+                seen[key] = i + 1
+            drones.append(DroneSpec(id=i + 1, sysid=d.sysid, network=d.network, start_enu_m=start))
+    # ---- keyframes
+    times = [k.t for k in m.formations]
+    _increasing(times, ("formations",), errs, m.duration_s, "keyframe")
+    offsets: list[np.ndarray] = []
+    for i, k in enumerate(m.formations):
+        p = ("formations", i)
+        if (k.offsets is None) == (k.shape is None):
+            errs.add(p, "expected exactly one of 'offsets' or 'shape'")
+            continue
+        if k.offsets is not None:
+            arr = _rows(k.offsets, n, p + ("offsets",), errs, "one per drone")
+        else:
+            assert k.shape is not None
+            arr = _shape(k.shape, n, p + ("shape",), errs)
+        if arr is not None:
+            offsets.append(arr)
+        if i + 1 < len(times) and k.hold_s >= times[i + 1] - k.t > 0:
+            errs.add(
+                p + ("hold_s",),
+                f"expected hold_s < {times[i + 1] - k.t:g} (time to the next keyframe), "
+                f"got {k.hold_s:g}",
+            )
+    # ---- initial positions
+    starts = [d.start_enu_m for d in drones]
+    initial: np.ndarray | None = None
+    if m.initial is not None:
+        if any(s is not None for s in starts):
+            errs.add(
+                ("initial",), "expected start positions in 'initial' or in drones[].start, not both"
+            )
+        initial = _rows(m.initial, n, ("initial",), errs, "one per drone")
+    elif starts and all(s is not None for s in starts):
+        initial = np.stack([s for s in starts if s is not None])
+    elif any(s is not None for s in starts):
+        missing = [d.id for d in drones if d.start_enu_m is None][:10]
+        errs.add(
+            ("drones",),
+            f"expected a start for every drone or for none, missing for drones {missing}",
+        )
+    # ---- motions
+    motions: list[Sinusoid] = []
+    for i, mo in enumerate(m.motions):
+        p = ("motions", i)
+        amp = _amplitude(mo.amplitude_m, n, p + ("amplitude_m",), errs)
+        if isinstance(mo.phase_deg, list):
+            if len(mo.phase_deg) != n:
+                errs.add(
+                    p + ("phase_deg",),
+                    f"expected {n} phases (one per drone), got {len(mo.phase_deg)}",
+                )
+                continue
+            phase = np.deg2rad(np.asarray(mo.phase_deg, dtype=float))
+        else:
+            phase = np.full(n, np.deg2rad(mo.phase_deg))
+        t_end = mo.t_end_s if mo.t_end_s is not None else m.duration_s
+        if t_end <= mo.t_start_s:
+            errs.add(
+                p + ("t_end_s",), f"expected t_end_s > t_start_s ({mo.t_start_s:g}), got {t_end:g}"
+            )
+            continue
+        if 2 * mo.ramp_s > t_end - mo.t_start_s:
+            errs.add(
+                p + ("ramp_s",),
+                f"expected ramp_s <= {(t_end - mo.t_start_s) / 2:g} (half the active time), "
+                f"got {mo.ramp_s:g}",
+            )
+            continue
+        if amp is not None:
+            motions.append(Sinusoid(amp, mo.period_s, phase, mo.t_start_s, t_end, mo.ramp_s))
+    # ---- lights
+    lights = _lights(m, n, errs)
+    # ---- graph
+    g = m.graph
+    explicit = None
+    if g.kind == "explicit":
+        if not g.edges:
+            errs.add(
+                ("graph",), "expected 'edges: [[i, j], ...]' for kind explicit (i receives from j)"
+            )
+        else:
+            explicit = _edges(g.edges, n, errs)
+    elif g.edges is not None:
+        errs.add(
+            ("graph", "edges"),
+            f"expected no edges for graph kind {g.kind} (edges are for kind explicit)",
+        )
+    ctrl = _controller(m, n, errs)
+    geofence = _geofence(m, errs)
+    if errs.items or not offsets or len(offsets) != len(m.formations):
+        return None
+    if initial is None:
+        initial = offsets[0].copy()
+        initial[:, 2] = 0.0
+    if g.kind == "explicit" and explicit is None:
+        return None
+    edges0 = build_edges(g.kind, n, k=g.k, points_m=offsets[0], explicit=explicit)
+    assert ctrl is not None
+    _connectivity(edges0, n, ctrl.anchoring, errs)
+    kt = np.asarray(times, dtype=float)
+    ref = Reference(
+        keyframe_times_s=kt,
+        hold_s=np.asarray([k.hold_s for k in m.formations], dtype=float),
+        offsets_enu_m=np.stack(offsets),
+        motions=tuple(motions),
+    )
+    lim = m.limits
+    limits = LimitsSpec(
+        max_speed_m_s=lim.max_speed_m_s,
+        max_accel_m_s2=lim.max_accel_m_s2,
+        max_horizontal_speed_m_s=lim.max_horizontal_speed_m_s or lim.max_speed_m_s,
+        max_vertical_speed_m_s=lim.max_vertical_speed_m_s or lim.max_speed_m_s,
+        max_horizontal_accel_m_s2=lim.max_horizontal_accel_m_s2 or lim.max_accel_m_s2,
+        max_vertical_accel_m_s2=lim.max_vertical_accel_m_s2 or lim.max_accel_m_s2,
+    )
+    s = m.safety
+    safety = SafetySpec(
+        min_distance_m=s.min_distance_m,
+        max_altitude_m=s.max_altitude_m,
+        max_horizontal_speed_m_s=s.max_horizontal_speed_m_s,
+        max_vertical_speed_m_s=s.max_vertical_speed_m_s,
+        max_accel_m_s2=s.max_accel_m_s2,
+        min_nav_altitude_m=s.min_nav_altitude_m,
+        geofence=geofence,
+        geofence_action=s.geofence_action,
+        battery_flight_time_s=s.battery_flight_time_s,
+        min_battery_pct=s.min_battery_pct,
+        slot_tolerance_m=s.slot_tolerance_m,
+        formation_tolerance_m=s.formation_tolerance_m,
+        vehicle_radius_m=s.vehicle_radius_m,
+        landing=s.landing,
+    )
+    origin = None
+    if m.origin is not None:
+        origin = GeoOrigin(m.origin.lat, m.origin.lon, m.origin.alt_m, m.origin.heading_deg)
+    if errs.items:
+        return None
+    return Show(
+        path=fname,
+        name=m.name,
+        n=n,
+        drones=tuple(drones),
+        initial_enu_m=initial,
+        duration_s=m.duration_s,
+        altitude_m=m.altitude_m,
+        graph=GraphSpec(
+            kind=g.kind,
+            k=min(g.k, max(n - 1, 1)),
+            edges=tuple((int(a), int(b)) for a, b in (g.edges or [])),
+        ),
+        edges0=edges0,
+        controller=ctrl,
+        limits=limits,
+        safety=safety,
+        origin=origin,
+        keyframes=tuple(
+            Keyframe(t_s=k.t, offsets_enu_m=o, hold_s=k.hold_s)
+            for k, o in zip(m.formations, offsets, strict=True)
+        ),
+        reference=ref,
+        lights=lights,
+        raw=data,
+    )
+
+
+def _shape(sh: S.ShapeModel, n: int, p: Path, errs: _Errors) -> np.ndarray | None:
+    center = _point(sh.center, p + ("center",), errs)
+    need = {"circle": "radius_m", "sphere": "radius_m", "grid": "spacing_m", "line": "spacing_m"}[
+        sh.kind
+    ]
+    if getattr(sh, need) is None:
+        errs.add(p, f"expected '{need}' for shape {sh.kind}")
+        return None
+    if center is None:
+        return None
+    return shape_offsets(
+        sh.kind,
+        n,
+        center_m=center,
+        radius_m=sh.radius_m,
+        spacing_m=sh.spacing_m,
+        columns=sh.columns,
+        phase_deg=sh.phase_deg,
+        plane=sh.plane,
+    )
+
+
+def _amplitude(value: Any, n: int, p: Path, errs: _Errors) -> np.ndarray | None:
+    if value and isinstance(value[0], list):
+        return _rows(value, n, p, errs, "one per drone")
+    pt = _point(value, p, errs)
+    return None if pt is None else np.tile(pt, (n, 1))
+
+
+def _edges(edges: list[list[int]], n: int, errs: _Errors) -> np.ndarray | None:
+    out: list[tuple[int, int]] = []
+    seen: set[tuple[int, int]] = set()
+    ok = True
+    for i, e in enumerate(edges):
+        p: Path = ("graph", "edges", i)
+        if len(e) != 2:
+            errs.add(p, f"expected an edge [i, j] (i receives from j), got {len(e)} numbers")
+            ok = False
+            continue
+        a, b = e
+        for v in (a, b):
+            if not 1 <= v <= n:
+                errs.add(p, f"expected drone numbers 1..{n}, got {v}")
+                ok = False
+        if a == b:
+            errs.add(p, f"expected two different drones, got a self-loop [{a}, {b}]")
+            ok = False
+        if (a, b) in seen:
+            errs.add(p, f"duplicate edge [{a}, {b}]")
+            ok = False
+        seen.add((a, b))
+        out.append((a - 1, b - 1))
+    return np.asarray(out, dtype=np.int64).reshape(-1, 2) if ok else None
+
+
+def _controller(m: S.ShowFile, n: int, errs: _Errors) -> ControllerSpec | None:
+    c = m.controller
+    p: Path = ("controller",)
+    gains = c.gains
+    if gains is None:
+        gains = "auto" if (c.k1 is None and c.k2 is None) else "manual"
+    if gains == "manual" and (c.k1 is None or c.k2 is None):
+        missing = "k1" if c.k1 is None else "k2"
+        errs.add(p, f"expected both k1 and k2 (or gains: auto), '{missing}' is missing")
+    if gains == "auto" and (c.k1 is not None or c.k2 is not None):
+        errs.add(p + ("gains",), "expected no k1/k2 with gains: auto (or gains: manual)")
+    a = c.avoidance
+    if a.rho_min >= a.d:
+        errs.add(p + ("avoidance", "d"), f"expected d > rho_min ({a.rho_min:g}), got {a.d:g}")
+    an = c.anchoring
+    pinned: Any = "all"
+    if an.pinned != "all":
+        bad = [v for v in an.pinned if not 1 <= v <= n]
+        if bad:
+            errs.add(p + ("anchoring", "pinned"), f"expected drone numbers 1..{n}, got {bad[0]}")
+        elif not an.pinned:
+            errs.add(p + ("anchoring", "pinned"), "expected at least one pinned drone (or 'all')")
+        pinned = tuple(sorted(set(an.pinned)))
+    return ControllerSpec(
+        gains=gains,
+        k1=c.k1,
+        k2=c.k2,
+        k3=c.k3,
+        avoidance=AvoidanceSpec(a.enabled, a.b, a.rho_min, a.d, a.delta),
+        anchoring=AnchoringSpec(an.enabled, an.k_p, pinned),
+    )
+
+
+def _connectivity(edges0: np.ndarray, n: int, an: AnchoringSpec, errs: _Errors) -> None:
+    def names(idx: np.ndarray) -> str:
+        shown = ", ".join(str(int(i) + 1) for i in idx[:10])
+        return shown + (f" and {len(idx) - 10} more" if len(idx) > 10 else "")
+
+    if an.enabled:
+        pins = np.flatnonzero(an.pin_mask(n))
+        lost = unreached_from(edges0, n, pins)
+        if len(lost):
+            errs.add(
+                ("graph",),
+                f"expected every drone to reach a pinned drone: drones {names(lost)} "
+                "receive nothing from any pinned drone",
+            )
+        return
+    if is_strongly_connected(edges0, n):
+        return
+    lost = unreached_from(edges0, n, np.array([0]))
+    if len(lost):
+        errs.add(
+            ("graph",),
+            f"expected a strongly connected graph: drones {names(lost)} "
+            "cannot be reached from drone 1",
+        )
+    else:
+        lost = unreaching_to(edges0, n, 0)
+        errs.add(
+            ("graph",),
+            f"expected a strongly connected graph: drone 1 cannot be reached "
+            f"from drones {names(lost)}",
+        )
+
+
+def _lights(m: S.ShowFile, n: int, errs: _Errors) -> Lights | None:
+    if not m.lights:
+        return None
+    times = [lk.t for lk in m.lights]
+    ok = _increasing(times, ("lights",), errs, m.duration_s, "light")
+    keys = []
+    for i, lk in enumerate(m.lights):
+        p: Path = ("lights", i, "rgb")
+        rows: list[Any] = list(lk.rgb) if lk.rgb and isinstance(lk.rgb[0], list) else [lk.rgb]
+        if len(rows) != 1 and len(rows) != n:
+            errs.add(p, f"expected [r, g, b] or {n} rows (one per drone), got {len(rows)} rows")
+            ok = False
+            continue
+        for r in rows:
+            if len(r) != 3 or any(not 0 <= int(v) <= 255 for v in r):
+                errs.add(p, f"expected [r, g, b] with each 0..255, got {_short(r)}")
+                ok = False
+                break
+        else:
+            keys.append(np.broadcast_to(np.asarray(rows, dtype=float), (n, 3)))
+        prev = times[i - 1] if i else 0.0
+        if lk.fade_s > lk.t - prev + 1e-12:
+            errs.add(
+                ("lights", i, "fade_s"),
+                f"expected fade_s <= {lk.t - prev:g} (time since the previous colour), "
+                f"got {lk.fade_s:g}",
+            )
+            ok = False
+    if not ok:
+        return None
+    return Lights(np.asarray(times), np.asarray([lk.fade_s for lk in m.lights]), np.stack(keys))
+
+
+def _geofence(m: S.ShowFile, errs: _Errors) -> GeofenceSpec | None:
+    gf = m.safety.geofence
+    if gf is None:
+        return None
+    p: Path = ("safety", "geofence")
+    if (gf.polygon is None) == (gf.polygon_latlon is None) and gf.ceiling_m is None:
+        errs.add(p, "expected a polygon, a polygon_latlon or a ceiling_m")
+        return None
+    if gf.polygon is not None and gf.polygon_latlon is not None:
+        errs.add(p, "expected one of polygon or polygon_latlon, not both")
+        return None
+    poly = None
+    src = "polygon" if gf.polygon is not None else "polygon_latlon"
+    pts = gf.polygon if gf.polygon is not None else gf.polygon_latlon
+    if pts is not None:
+        if len(pts) < 3:
+            errs.add(p + (src,), f"expected at least 3 vertices, got {len(pts)}")
+            return None
+        bad = [i for i, r in enumerate(pts) if len(r) != 2]
+        if bad:
+            errs.add(p + (src, bad[0]), f"expected 2 numbers per vertex, got {len(pts[bad[0]])}")
+            return None
+        arr = np.asarray(pts, dtype=float)
+        if src == "polygon_latlon":
+            if m.origin is None:
+                errs.add(p + (src,), "expected an 'origin' in the show to place a lat/lon geofence")
+                return None
+            o = GeoOrigin(m.origin.lat, m.origin.lon, m.origin.alt_m, m.origin.heading_deg)
+            arr = o.geodetic_to_show(arr[:, 0], arr[:, 1], np.full(len(arr), m.origin.alt_m))[:, :2]
+        poly = arr
+    return GeofenceSpec(polygon_enu_m=poly, ceiling_m=gf.ceiling_m, margin_m=gf.margin_m)
+
+
+def iter_errors(path: str) -> Iterator[str]:
+    """Yield the error lines of a show file (none if it is valid)."""
+    try:
+        load_show(path)
+    except ShowFileError as exc:
+        yield from exc.messages
