@@ -1,0 +1,161 @@
+"""From a validated ``showctl.show.Show`` to the control law's arrays and checked gains.
+
+The only module of ``showctl.control`` that knows the Show model (duck-typed: it reads
+attributes, it imports nothing from ``showctl.show``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from showctl.control.gains import (
+    DEFAULT_BANDWIDTH_RAD_S,
+    GainReport,
+    design_gains,
+    verify_gains,
+)
+from showctl.control.graph import Spectrum, adjacency, laplacian, pinned_matrix, spectrum
+from showctl.control.law import (
+    AvoidanceParams,
+    FormationController,
+    LawParams,
+    LimitParams,
+)
+from showctl.errors import GainError
+
+
+def adjacency_for_show(show: Any) -> sp.csr_matrix:
+    """Sparse adjacency of the show's graph (``A[i, j] = 1``: i receives from j)."""
+    return adjacency(int(show.n), "explicit", edges0=np.asarray(show.edges0).reshape(-1, 2))
+
+
+def pin_for_show(show: Any, anchoring: bool | None = None) -> np.ndarray:
+    """``(N,)`` pinning gains: ``k_p`` for pinned drones when anchoring is on, else 0."""
+    an = show.controller.anchoring
+    enabled = an.enabled if anchoring is None else bool(anchoring)
+    if not enabled:
+        return np.zeros(int(show.n))
+    mask = replace(an, enabled=True).pin_mask(int(show.n))
+    return mask.astype(float) * float(an.k_p)
+
+
+def spectrum_for_show(show: Any, anchoring: bool | None = None) -> Spectrum:
+    """Spectrum of ``L`` (consensus only) or ``L + diag(pin)`` (anchored) of the show."""
+    lap = laplacian(adjacency_for_show(show))
+    pin = pin_for_show(show, anchoring)
+    kind = show.graph.kind
+    if np.any(pin > 0):
+        return spectrum(pinned_matrix(lap, pin), pinned=True, kind=kind, pin=pin)
+    return spectrum(lap, pinned=False, kind=kind)
+
+
+def gain_report_for_show(
+    show: Any,
+    anchoring: bool | None = None,
+    *,
+    dt_s: float | None = None,
+    bandwidth_rad_s: float = DEFAULT_BANDWIDTH_RAD_S,
+) -> GainReport:
+    """Design (``gains: auto``) or take the show's gains, and verify them on its graph.
+
+    Parameters
+    ----------
+    show
+        The loaded show.
+    anchoring
+        Override ``controller.anchoring.enabled``.
+    dt_s
+        Loop period, s, for the sampled-mode check.
+    bandwidth_rad_s
+        Design bandwidth for ``gains: auto``.
+    """
+    spec = spectrum_for_show(show, anchoring)
+    c = show.controller
+    if c.gains == "auto":
+        if not spec.alpha > 0:
+            return verify_gains(1.0, 1.0, None, spec, dt_s=dt_s, source="auto")
+        integral = c.k3 is not None
+        d = design_gains(spec, integral=integral, bandwidth_rad_s=bandwidth_rad_s)
+        return verify_gains(d.k1, d.k2, d.k3, spec, dt_s=dt_s, source="auto",
+                            condition=d.condition)
+    return verify_gains(float(c.k1), float(c.k2), c.k3, spec, dt_s=dt_s, source="show file")
+
+
+def refusal(show: Any, report: GainReport) -> str:
+    """One-line message explaining why gains are refused."""
+    why = "; ".join(report.notes) if report.notes else "a mode is not Hurwitz"
+    k3 = "" if report.k3 is None else f", k3 = {report.k3:g}"
+    return (
+        f"{show.path}: controller: gains k1 = {report.k1:g}, k2 = {report.k2:g}{k3} "
+        f"({report.source}) do not stabilise the graph (alpha = {report.alpha:.4g}): {why}"
+    )
+
+
+def limits_for_show(show: Any) -> LimitParams:
+    """The show's vehicle limits as :class:`LimitParams`."""
+    lim = show.limits
+    return LimitParams(
+        max_speed_m_s=float(lim.max_speed_m_s),
+        max_accel_m_s2=float(lim.max_accel_m_s2),
+        max_horizontal_speed_m_s=float(lim.max_horizontal_speed_m_s),
+        max_vertical_speed_m_s=float(lim.max_vertical_speed_m_s),
+        max_horizontal_accel_m_s2=float(lim.max_horizontal_accel_m_s2),
+        max_vertical_accel_m_s2=float(lim.max_vertical_accel_m_s2),
+    )
+
+
+def params_from_show(
+    show: Any,
+    anchoring: bool | None = None,
+    avoidance: bool | None = None,
+    *,
+    dt_s: float | None = None,
+) -> tuple[LawParams, GainReport]:
+    """Build :class:`LawParams` for a show and verify its gains.
+
+    Raises
+    ------
+    showctl.errors.GainError
+        When the gains do not stabilise the show's graph.
+    """
+    report = gain_report_for_show(show, anchoring, dt_s=dt_s)
+    if not report.stable:
+        raise GainError(refusal(show, report))
+    av = show.controller.avoidance
+    pin = pin_for_show(show, anchoring)
+    skin = max(0.5, 0.5 * float(av.d))
+    params = LawParams(
+        k1=report.k1,
+        k2=report.k2,
+        k3=report.k3,
+        adjacency=adjacency_for_show(show),
+        pin=pin,
+        feedforward=bool(np.any(pin > 0)),
+        avoidance=AvoidanceParams(
+            enabled=bool(av.enabled if avoidance is None else avoidance),
+            b=float(av.b),
+            rho_min=float(av.rho_min),
+            d=float(av.d),
+            delta=float(av.delta),
+        ),
+        limits=limits_for_show(show),
+        skin_m=skin if math.isfinite(skin) else 1.0,
+    )
+    return params, report
+
+
+def controller_from_show(
+    show: Any,
+    anchoring: bool | None = None,
+    avoidance: bool | None = None,
+    *,
+    dt_s: float | None = None,
+) -> FormationController:
+    """The :class:`FormationController` of a show (see :meth:`FormationController.from_show`)."""
+    params, report = params_from_show(show, anchoring, avoidance, dt_s=dt_s)
+    return FormationController(params, show.reference, lights=show.lights, gain_report=report)

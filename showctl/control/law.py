@@ -1,0 +1,566 @@
+"""The formation control law: consensus + anchoring + APF avoidance + limits, vectorised.
+
+All arrays are ``(N, 3)`` float in the show frame (ENU, m, m/s, m/s^2). Nothing here loops over
+drones in Python or builds an ``N x N`` array: the consensus term is one sparse matrix product,
+neighbour pairs come from :class:`scipy.spatial.cKDTree`, pair forces are scattered with
+``numpy.bincount``.
+
+For drone i with ``e_i = q_i - h_i(t)`` and ``ev_i = v_i - hdot_i(t)``::
+
+    u_i = -[M (k1 e + k2 ev + k3 z)]_i          consensus (M = L), or anchored (M = L + diag(pin))
+          + hddot_i(t)                          feed-forward, when anchored
+          + sum_{j: rho_ij < d} [ f_ij + delta (v_i x z_hat) ]     switched avoidance, per pair
+
+* **Consensus** (seed paper, with ``hdot``): ``-(L x)_i = sum_j a_ij (x_j - x_i)``.
+* **Integral** (optional): ``z = int e dt`` (forward Euler, per loop tick); integration of a drone
+  is frozen while its command is saturated (conditional integration, no wind-up).
+* **Anchoring** (beyond the paper): a virtual leader at ``h_i(t)`` pulls pinned drones with gain
+  ``pin_i`` on position and velocity (and integral); with it the absolute error goes to zero and
+  the reference acceleration is fed forward.
+* **Repulsion** ``f_ij = b (q_i - q_j) / (rho (rho - rho_min)^2)`` (seed paper), equal and opposite
+  on j. **Bound where rho <= rho_min**: the paper leaves it undefined (the potential is
+  singular); here the magnitude uses ``rho_c = max(rho, rho_min + floor_m)``, so it is continuous,
+  monotone in rho and capped at ``b / floor_m^2``; the direction stays ``(q_i - q_j) / rho``, and
+  coincident drones (``rho < 1e-9``) are pushed apart along a fixed horizontal direction that
+  depends on the pair's indices (deterministic, antisymmetric).
+* **Tangential term, in 3D**: the paper's ``delta [v_iy, -v_ix]`` is ``delta (v_i x z_hat)``, the
+  horizontal velocity turned 90 degrees clockwise seen from above. We keep exactly that (so the
+  2D paper case is the 3D case with z = 0): every drone turns right around an obstacle, a
+  consistent roundabout rule that breaks head-on symmetry. It ignores vertical velocity, so
+  drones approaching each other vertically are separated by the repulsion alone (shows limit
+  vertical speed to about 2 m/s). It is added once per pair in range.
+* **Switching**: a pair contributes only while ``rho_ij < d`` (strict), as in the paper.
+* **Limits**: the acceleration is saturated (horizontal norm, vertical magnitude, then total norm);
+  then the velocity it produces over one tick is saturated likewise and the acceleration
+  recomputed from it (and saturated again), so commanded speed never exceeds the limits.
+
+Neighbour pairs use a Verlet list: pairs within ``d + skin_m`` are found with a KD-tree and reused
+until some drone has moved more than ``skin_m / 2`` since; any pair closer than ``d`` now was
+closer than ``d + skin_m`` then, so the list is exact, not an approximation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from showctl.backend import Setpoints
+
+_Z_HAT = np.array([0.0, 0.0, 1.0])
+_GOLDEN = math.pi * (3.0 - math.sqrt(5.0))
+
+
+@dataclass(frozen=True)
+class AvoidanceParams:
+    """APF avoidance parameters (seed paper notation).
+
+    Attributes
+    ----------
+    enabled
+        Switch the avoidance term on.
+    b
+        Repulsion scale, m^3/s^2 (the force is ``b / (rho - rho_min)^2``).
+    rho_min
+        Minimum allowed distance, m.
+    d
+        Activation distance, m (a pair acts while ``rho < d``).
+    delta
+        Tangential gain, 1/s.
+    floor_m
+        Bound of the singularity: the repulsion is evaluated at no less than
+        ``rho_min + floor_m``, m.
+    """
+
+    enabled: bool = True
+    b: float = 10.0
+    rho_min: float = 1.0
+    d: float = 3.0
+    delta: float = 1.0
+    floor_m: float = 0.05
+
+
+@dataclass(frozen=True)
+class LimitParams:
+    """Vehicle limits (``inf`` = none).
+
+    Attributes
+    ----------
+    max_speed_m_s, max_horizontal_speed_m_s, max_vertical_speed_m_s
+        Speed limits, m/s (total norm, horizontal norm, vertical magnitude).
+    max_accel_m_s2, max_horizontal_accel_m_s2, max_vertical_accel_m_s2
+        Acceleration limits, m/s^2.
+    """
+
+    max_speed_m_s: float = math.inf
+    max_accel_m_s2: float = math.inf
+    max_horizontal_speed_m_s: float = math.inf
+    max_vertical_speed_m_s: float = math.inf
+    max_horizontal_accel_m_s2: float = math.inf
+    max_vertical_accel_m_s2: float = math.inf
+
+
+@dataclass(frozen=True)
+class LawParams:
+    """Everything the law needs apart from the state and the reference.
+
+    Attributes
+    ----------
+    k1, k2
+        Consensus gains on position (1/s^2) and velocity (1/s) errors.
+    k3
+        Integral gain (1/s^3), or ``None`` for no integral term.
+    adjacency
+        Sparse ``(N, N)`` adjacency, ``A[i, j] = 1`` when i receives from j.
+    pin
+        ``(N,)`` pinning gains (0 = not pinned); all zero = consensus only (the seed paper).
+    feedforward
+        Add the reference acceleration ``hddot`` (on when anchored).
+    avoidance
+        :class:`AvoidanceParams`.
+    limits
+        :class:`LimitParams`.
+    skin_m
+        Verlet-list skin, m.
+    """
+
+    k1: float
+    k2: float
+    k3: float | None
+    adjacency: sp.csr_matrix
+    pin: np.ndarray
+    feedforward: bool = False
+    avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
+    limits: LimitParams = field(default_factory=LimitParams)
+    skin_m: float = 1.0
+
+    @property
+    def n(self) -> int:
+        """Number of drones."""
+        return int(self.adjacency.shape[0])
+
+    @property
+    def anchored(self) -> bool:
+        """True when some drone is pinned to the absolute reference."""
+        return bool(np.any(self.pin > 0))
+
+
+class Reference(Protocol):
+    """The formation reference ``h_i(t)`` and its derivatives, each ``(N, 3)``, ENU m."""
+
+    def h(self, t_s: float) -> np.ndarray: ...
+
+    def hdot(self, t_s: float) -> np.ndarray: ...
+
+    def hddot(self, t_s: float) -> np.ndarray: ...
+
+
+def consensus_matrix(adjacency: sp.spmatrix, pin: np.ndarray, active: np.ndarray | None = None
+                     ) -> sp.csr_matrix:
+    """``M = L + diag(pin)`` of the graph restricted to the active drones.
+
+    Inactive drones lose every edge (in and out) and their pinning, so their rows and columns
+    of ``M`` are zero.
+    """
+    a = sp.csr_matrix(adjacency, dtype=float)
+    p = np.asarray(pin, dtype=float)
+    if active is not None:
+        m = sp.diags(np.asarray(active, dtype=float))
+        a = sp.csr_matrix(m @ a @ m)
+        p = p * np.asarray(active, dtype=float)
+    deg = np.asarray(a.sum(axis=1)).ravel()
+    return sp.csr_matrix(sp.diags(deg + p) - a)
+
+
+def consensus_accel(
+    m: sp.spmatrix,
+    err_pos_m: np.ndarray,
+    err_vel_m_s: np.ndarray,
+    k1: float,
+    k2: float,
+    k3: float | None = None,
+    integral_m_s: np.ndarray | None = None,
+) -> np.ndarray:
+    """Consensus (and anchoring) acceleration ``-M (k1 e + k2 ev + k3 z)``, ``(N, 3)`` m/s^2.
+
+    Parameters
+    ----------
+    m
+        ``L`` or ``L + diag(pin)``, sparse ``(N, N)``.
+    err_pos_m, err_vel_m_s
+        ``e = q - h`` (m) and ``ev = v - hdot`` (m/s), ``(N, 3)``.
+    k1, k2, k3
+        Gains; ``k3`` and ``integral_m_s`` (``z = int e dt``, m s) are optional.
+    """
+    x = k1 * err_pos_m + k2 * err_vel_m_s
+    if k3 is not None and integral_m_s is not None:
+        x = x + k3 * integral_m_s
+    return -np.asarray(m @ x)
+
+
+def pair_forces(
+    pos_enu_m: np.ndarray,
+    vel_enu_m_s: np.ndarray,
+    pairs: np.ndarray,
+    av: AvoidanceParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Repulsion and tangential accelerations of the pairs closer than ``d``.
+
+    Parameters
+    ----------
+    pos_enu_m, vel_enu_m_s
+        ``(N, 3)`` state, ENU.
+    pairs
+        ``(P, 2)`` int candidate pairs ``(i, j)``; those with ``rho >= d`` are ignored.
+    av
+        Avoidance parameters.
+
+    Returns
+    -------
+    repulsion, tangential : numpy.ndarray
+        ``(N, 3)`` m/s^2 each.
+    in_range
+        ``(K, 2)`` the pairs that acted.
+    """
+    n = pos_enu_m.shape[0]
+    rep: np.ndarray = np.zeros((n, 3))
+    tan: np.ndarray = np.zeros((n, 3))
+    if pairs.size == 0:
+        return rep, tan, pairs.reshape(0, 2)
+    i, j = pairs[:, 0], pairs[:, 1]
+    r = pos_enu_m[i] - pos_enu_m[j]
+    rho = np.sqrt(np.einsum("ij,ij->i", r, r))
+    keep = rho < av.d
+    if not keep.any():
+        return rep, tan, pairs[:0]
+    i, j, r, rho = i[keep], j[keep], r[keep], rho[keep]
+    coincident = rho < 1e-9
+    if coincident.any():
+        ang = _GOLDEN * (i[coincident] * 7919 + j[coincident]).astype(float)
+        r = r.copy()
+        r[coincident] = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1) * 1e-9
+        rho = np.where(coincident, 1e-9, rho)
+    rho_c = np.maximum(rho, av.rho_min + av.floor_m)
+    scale = av.b / (rho * (rho_c - av.rho_min) ** 2)
+    f = r * scale[:, None]
+    for ax in range(3):
+        rep[:, ax] = np.bincount(i, f[:, ax], n) - np.bincount(j, f[:, ax], n)
+    if av.delta != 0.0:
+        count = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
+        turned = np.cross(vel_enu_m_s, _Z_HAT)  # [v_y, -v_x, 0]
+        tan = av.delta * count[:, None] * turned
+    return rep, tan, np.stack([i, j], axis=1)
+
+
+def _sat_rows(x: np.ndarray, h_max: float, v_max: float, tot_max: float) -> np.ndarray:
+    """Saturate rows: horizontal norm <= h_max, |z| <= v_max, then total norm <= tot_max."""
+    out = x.copy()
+    if math.isfinite(h_max):
+        hn = np.hypot(out[:, 0], out[:, 1])
+        s = np.minimum(1.0, h_max / np.maximum(hn, 1e-300))
+        out[:, 0] *= s
+        out[:, 1] *= s
+    if math.isfinite(v_max):
+        np.clip(out[:, 2], -v_max, v_max, out=out[:, 2])
+    if math.isfinite(tot_max):
+        tn = np.sqrt(np.einsum("ij,ij->i", out, out))
+        out *= np.minimum(1.0, tot_max / np.maximum(tn, 1e-300))[:, None]
+    return out
+
+
+def saturate(
+    accel_enu_m_s2: np.ndarray,
+    vel_enu_m_s: np.ndarray,
+    dt_s: float,
+    limits: LimitParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Saturate a commanded acceleration and the velocity it leads to over one tick.
+
+    Parameters
+    ----------
+    accel_enu_m_s2
+        ``(N, 3)`` unsaturated command, m/s^2.
+    vel_enu_m_s
+        ``(N, 3)`` current velocity, m/s.
+    dt_s
+        Loop period, s.
+    limits
+        Vehicle limits.
+
+    Returns
+    -------
+    accel, vel_cmd : numpy.ndarray
+        Saturated acceleration (m/s^2) and the velocity setpoint ``v + a dt`` (m/s), both within
+        the limits (the acceleration may brake at the full limit when the drone is already too
+        fast).
+    """
+    lim = limits
+    a1 = _sat_rows(accel_enu_m_s2, lim.max_horizontal_accel_m_s2, lim.max_vertical_accel_m_s2,
+                   lim.max_accel_m_s2)
+    v_cmd = _sat_rows(vel_enu_m_s + a1 * dt_s, lim.max_horizontal_speed_m_s,
+                      lim.max_vertical_speed_m_s, lim.max_speed_m_s)
+    a2 = (v_cmd - vel_enu_m_s) / dt_s
+    a = _sat_rows(a2, lim.max_horizontal_accel_m_s2, lim.max_vertical_accel_m_s2,
+                  lim.max_accel_m_s2)
+    return a, vel_enu_m_s + a * dt_s
+
+
+@dataclass(frozen=True)
+class LawTerms:
+    """The parts of one evaluation of the law, each ``(N, 3)`` m/s^2 (ENU).
+
+    Attributes
+    ----------
+    consensus
+        Consensus + anchoring (+ integral) term.
+    feedforward
+        Reference acceleration (zeros when not anchored).
+    repulsion, tangential
+        Avoidance terms (zeros when avoidance is off or nobody is within d).
+    raw
+        Sum of the above, before limits.
+    accel
+        After saturation: what is commanded.
+    vel_cmd
+        Velocity setpoint, m/s.
+    pairs_in_range
+        ``(K, 2)`` pairs closer than d.
+    saturated
+        ``(N,)`` bool, the command was changed by the limits.
+    """
+
+    consensus: np.ndarray
+    feedforward: np.ndarray
+    repulsion: np.ndarray
+    tangential: np.ndarray
+    raw: np.ndarray
+    accel: np.ndarray
+    vel_cmd: np.ndarray
+    pairs_in_range: np.ndarray
+    saturated: np.ndarray
+
+    @property
+    def avoidance(self) -> np.ndarray:
+        """Repulsion plus tangential term, ``(N, 3)`` m/s^2."""
+        return self.repulsion + self.tangential
+
+
+def evaluate_law(
+    pos_enu_m: np.ndarray,
+    vel_enu_m_s: np.ndarray,
+    h_m: np.ndarray,
+    hdot_m_s: np.ndarray,
+    hddot_m_s2: np.ndarray,
+    params: LawParams,
+    dt_s: float,
+    *,
+    m: sp.spmatrix | None = None,
+    pairs: np.ndarray | None = None,
+    integral_m_s: np.ndarray | None = None,
+) -> LawTerms:
+    """Evaluate the whole law once (pure function).
+
+    Parameters
+    ----------
+    pos_enu_m, vel_enu_m_s
+        ``(N, 3)`` state.
+    h_m, hdot_m_s, hddot_m_s2
+        ``(N, 3)`` reference offsets and derivatives at this time.
+    params
+        :class:`LawParams`.
+    dt_s
+        Loop period, s (for the speed limit).
+    m
+        ``L + diag(pin)``; computed from ``params`` when ``None``.
+    pairs
+        Candidate pairs; when ``None`` and avoidance is on, found with a KD-tree at radius d.
+    integral_m_s
+        Integral state ``z`` (m s), for ``k3``.
+    """
+    if m is None:
+        m = consensus_matrix(params.adjacency, params.pin)
+    e = pos_enu_m - h_m
+    ev = vel_enu_m_s - hdot_m_s
+    u_c = consensus_accel(m, e, ev, params.k1, params.k2, params.k3, integral_m_s)
+    ff = hddot_m_s2 if params.feedforward else np.zeros_like(u_c)
+    av = params.avoidance
+    if av.enabled:
+        if pairs is None:
+            pairs = cKDTree(pos_enu_m).query_pairs(av.d, output_type="ndarray")
+        rep, tan, in_range = pair_forces(pos_enu_m, vel_enu_m_s, pairs, av)
+    else:
+        rep = tan = np.zeros_like(u_c)
+        in_range = np.zeros((0, 2), dtype=np.int64)
+    raw = u_c + ff + rep + tan
+    acc, v_cmd = saturate(raw, vel_enu_m_s, dt_s, params.limits)
+    sat = np.any(np.abs(acc - raw) > 1e-12 * (1.0 + np.abs(raw)), axis=1)
+    return LawTerms(u_c, ff, rep, tan, raw, acc, v_cmd, in_range, sat)
+
+
+class FormationController:
+    """Stateful wrapper of the law for a loop: integral state, Verlet pair list, active mask.
+
+    Parameters
+    ----------
+    params
+        :class:`LawParams`.
+    reference
+        Object with ``h(t)``, ``hdot(t)``, ``hddot(t)`` returning ``(N, 3)`` (show frame, m).
+    lights
+        Optional object with ``rgb(t) -> (N, 3) uint8``.
+    gain_report
+        The verification of the gains (kept for callers; see :mod:`showctl.control.gains`).
+    """
+
+    def __init__(
+        self,
+        params: LawParams,
+        reference: Reference,
+        *,
+        lights: object | None = None,
+        gain_report: object | None = None,
+    ) -> None:
+        self.params = params
+        self.reference = reference
+        self.lights = lights
+        self.gain_report = gain_report
+        self._m_full = consensus_matrix(params.adjacency, params.pin)
+        self.last: LawTerms | None = None
+        self.reset()
+
+    @classmethod
+    def from_show(
+        cls,
+        show: object,
+        anchoring: bool | None = None,
+        avoidance: bool | None = None,
+        *,
+        dt_s: float | None = None,
+    ) -> FormationController:
+        """Build the controller of a show (``showctl.show.Show``).
+
+        Parameters
+        ----------
+        show
+            The loaded show.
+        anchoring, avoidance
+            Override the show's ``controller.anchoring.enabled`` / ``avoidance.enabled``.
+        dt_s
+            Loop period, s, for the sampled-mode check of the gains.
+
+        Raises
+        ------
+        showctl.errors.GainError
+            When the gains (given or designed) do not stabilise the show's graph.
+        """
+        from showctl.control.adapter import controller_from_show
+
+        return controller_from_show(show, anchoring=anchoring, avoidance=avoidance, dt_s=dt_s)
+
+    def reset(self) -> None:
+        """Forget the integral state, the pair list and the active-mask cache."""
+        n = self.params.n
+        self._z = np.zeros((n, 3))
+        self._pairs: np.ndarray | None = None
+        self._pairs_pos: np.ndarray | None = None
+        self._mask_key: bytes | None = None
+        self._m_masked: sp.csr_matrix = self._m_full
+        self.pair_rebuilds = 0
+        self.last = None
+
+    def with_params(self, **changes: object) -> FormationController:
+        """A new controller with some :class:`LawParams` fields replaced."""
+        return FormationController(
+            replace(self.params, **changes),  # type: ignore[arg-type]
+            self.reference,
+            lights=self.lights,
+            gain_report=self.gain_report,
+        )
+
+    def _candidate_pairs(self, pos: np.ndarray, finite: np.ndarray) -> np.ndarray:
+        av = self.params.avoidance
+        skin = self.params.skin_m
+        if self._pairs is not None and self._pairs_pos is not None:
+            moved = pos - self._pairs_pos
+            if np.all(finite) and float(np.einsum("ij,ij->i", moved, moved).max(initial=0.0)) <= (
+                0.5 * skin
+            ) ** 2:
+                return self._pairs
+        if np.all(finite):
+            pairs = cKDTree(pos).query_pairs(av.d + skin, output_type="ndarray")
+            self._pairs, self._pairs_pos = pairs, pos.copy()
+        else:  # lost positions cannot be obstacles; no caching while any is missing
+            idx = np.nonzero(finite)[0]
+            sub = cKDTree(pos[idx]).query_pairs(av.d, output_type="ndarray")
+            pairs = idx[sub] if sub.size else sub.reshape(0, 2)
+            self._pairs = self._pairs_pos = None
+        self.pair_rebuilds += 1
+        return pairs
+
+    def step(
+        self,
+        t_s: float,
+        pos_enu_m: np.ndarray,
+        vel_enu_m_s: np.ndarray,
+        dt_s: float,
+        active: np.ndarray | None = None,
+    ) -> Setpoints:
+        """One loop tick: states in, setpoints out.
+
+        Parameters
+        ----------
+        t_s
+            Show time, s.
+        pos_enu_m, vel_enu_m_s
+            ``(N, 3)`` states, show frame ENU. Rows that are not finite are treated as inactive
+            and are no obstacles.
+        dt_s
+            Loop period, s.
+        active
+            ``(N,)`` bool or ``None`` (all active). Inactive drones are dropped from the
+            consensus graph (keep it connected through pinning), stay obstacles for avoidance,
+            and get zero acceleration and their current velocity as setpoints.
+
+        Returns
+        -------
+        showctl.backend.Setpoints
+        """
+        p = self.params
+        pos = np.asarray(pos_enu_m, dtype=float)
+        vel = np.asarray(vel_enu_m_s, dtype=float)
+        finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
+        act = finite if active is None else (np.asarray(active, dtype=bool) & finite)
+        all_active = bool(act.all())
+        if all_active:
+            m = self._m_full
+        else:
+            key = act.tobytes()
+            if key != self._mask_key:
+                self._m_masked = consensus_matrix(p.adjacency, p.pin, act)
+                self._mask_key = key
+            m = self._m_masked
+        pos_c = pos if bool(finite.all()) else np.where(finite[:, None], pos, 0.0)
+        vel_c = vel if bool(finite.all()) else np.where(finite[:, None], vel, 0.0)
+        h = self.reference.h(t_s)
+        hd = self.reference.hdot(t_s)
+        hdd = self.reference.hddot(t_s) if p.feedforward else np.zeros_like(h)
+        pairs = self._candidate_pairs(pos, finite) if p.avoidance.enabled else None
+        terms = evaluate_law(pos_c, vel_c, h, hd, hdd, p, dt_s, m=m, pairs=pairs,
+                             integral_m_s=self._z if p.k3 is not None else None)
+        acc, v_cmd = terms.accel, terms.vel_cmd
+        if not all_active:
+            acc = np.where(act[:, None], acc, 0.0)
+            v_cmd = np.where(act[:, None], v_cmd, vel_c)
+            terms = replace(terms, accel=acc, vel_cmd=v_cmd)
+        if p.k3 is not None:
+            grow = act & ~terms.saturated
+            self._z[grow] += (pos_c[grow] - h[grow]) * dt_s
+        self.last = terms
+        rgb = None
+        if self.lights is not None:
+            rgb = self.lights.rgb(t_s)  # type: ignore[attr-defined]
+        return Setpoints(accel_enu_m_s2=acc, vel_enu_m_s=v_cmd, rgb=rgb)
