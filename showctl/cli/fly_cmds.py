@@ -1,5 +1,147 @@
-"""Commands of showctl's CLI (registered on the shared app)."""
+"""``showctl fly``: stream a show in closed loop to PX4 / ArduPilot vehicles over MAVLink."""
 
 from __future__ import annotations
 
-from showctl.cli._app import app, guarded  # noqa: F401
+import contextlib
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from showctl.cli._app import app, guarded
+from showctl.errors import UsageError
+
+
+@contextlib.contextmanager
+def _sitl(show: Any, count: int, flavor: str, signing_key: str | None) -> Iterator[list[str]]:
+    """Start the built-in emulator on free loopback UDP ports; yield the ``--udp`` specs."""
+    from showctl.link.sitl_adapter import start_emulator
+
+    with start_emulator(show, count=count, flavor=flavor, signing_key=signing_key) as specs:
+        yield specs
+
+
+@app.command("fly")
+@guarded
+def fly_cmd(
+    show_path: Annotated[Path, typer.Argument(metavar="SHOW", help="Show file (YAML).")],
+    udp: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--udp",
+            metavar="SPEC",
+            help="UDP ports to listen on, one vehicle per port (14540-14549, PX4 SITL), or "
+            "HOST:PORT of a shared network (vehicles told apart by sysid). Repeatable: one "
+            "network each.",
+        ),
+    ] = None,
+    tcp: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--tcp",
+            metavar="HOST:PORT[,...]",
+            help="TCP ports to connect to (ArduPilot SITL: 127.0.0.1:5760,127.0.0.1:5770,...).",
+        ),
+    ] = None,
+    flavor: Annotated[
+        str, typer.Option("--flavor", help="Autopilot: auto (from HEARTBEAT), px4, ardupilot.")
+    ] = "auto",
+    rate: Annotated[
+        float, typer.Option("--rate", help="Loop rate, Hz.", min=1.0, max=100.0)
+    ] = 20.0,
+    setpoint: Annotated[
+        str,
+        typer.Option("--setpoint", help="Setpoint kind: velocity, acceleration, velocity+accel."),
+    ] = "velocity+accel",
+    signing_key: Annotated[
+        str | None,
+        typer.Option("--signing-key", metavar="HEX", help="MAVLink 2 signing key (64 hex digits)."),
+    ] = None,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="Do not ask for confirmation.")] = False,
+    log: Annotated[
+        Path | None,
+        typer.Option("--log", metavar="DIR", help="Write .tlog per network and fly_log.csv/.npz."),
+    ] = None,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", metavar="OUT", help="Write the report as JSON.")
+    ] = None,
+    sitl: Annotated[
+        str | None,
+        typer.Option(
+            "--sitl",
+            metavar="[N]",
+            is_flag=False,
+            flag_value="0",
+            help="Start the built-in emulator on free loopback ports with the show's vehicles "
+            "(or N) and fly against it.",
+        ),
+    ] = None,
+    backend: Annotated[
+        str, typer.Option("--backend", help="pymavlink (default) or mavsdk (PX4 only).")
+    ] = "pymavlink",
+    discover_timeout: Annotated[
+        float, typer.Option("--discover-timeout", help="Seconds to wait for the vehicles.")
+    ] = 20.0,
+) -> None:
+    """Fly SHOW: discover, check, arm, take off, run the show clock, land, report."""
+    from showctl.fly import FlyConfig, fly, open_fleet
+    from showctl.link.messages import SETPOINT_KINDS
+    from showctl.show import load_show
+
+    if flavor not in ("auto", "px4", "ardupilot"):
+        raise UsageError(f"bad --flavor {flavor!r}: expected auto, px4 or ardupilot")
+    if setpoint not in SETPOINT_KINDS:
+        raise UsageError(
+            f"bad --setpoint {setpoint!r}: expected one of {', '.join(SETPOINT_KINDS)}"
+        )
+    if backend not in ("pymavlink", "mavsdk"):
+        raise UsageError(f"bad --backend {backend!r}: expected pymavlink or mavsdk")
+    show = load_show(show_path)
+    udp_specs = list(udp or [])
+    tcp_specs = list(tcp or [])
+    if sitl is not None and (udp_specs or tcp_specs):
+        raise UsageError("--sitl starts its own vehicles: give it without --udp/--tcp")
+    if sitl is None and not udp_specs and not tcp_specs:
+        raise UsageError("no vehicles: give --udp SPEC, --tcp HOST:PORT[,...] or --sitl")
+    count = 0
+    if sitl is not None:
+        try:
+            count = int(sitl)
+        except ValueError:
+            raise UsageError(f"bad --sitl {sitl!r}: expected a vehicle count") from None
+    config = FlyConfig(
+        rate_hz=rate,
+        setpoint=setpoint,
+        yes=yes,
+        log_dir=log,
+        json_out=json_out,
+        discover_timeout_s=discover_timeout,
+        confirm=lambda q: typer.confirm(q, default=False),
+        echo=lambda s: typer.echo(s, err=True),
+    )
+    with contextlib.ExitStack() as stack:
+        if sitl is not None:
+            emu_flavor = "px4" if flavor == "auto" else flavor
+            udp_specs = stack.enter_context(_sitl(show, count, emu_flavor, signing_key))
+        if backend == "mavsdk":
+            from showctl.link.mavsdk_backend import fly_mavsdk
+
+            report = fly_mavsdk(show, udp=udp_specs, config=config)
+        else:
+            fleet = open_fleet(
+                udp=udp_specs, tcp=tcp_specs, signing_key=signing_key, log_dir=log, flavor=flavor
+            )
+            stack.callback(fleet.close)
+            report = fly(show, fleet, config)
+    keys = (
+        "outcome",
+        "final_formation_error_m",
+        "min_inter_drone_distance_m",
+        "collisions",
+        "loop_period_p50_ms",
+        "loop_period_p99_ms",
+        "messages_lost",
+    )
+    typer.echo(json.dumps({k: report.get(k) for k in keys}, indent=2))
