@@ -1003,7 +1003,7 @@ class Flight:
         if self._log_rows:
             data = np.stack(self._log_rows)
             t = data[:, 0, 0]
-            pos, vel, ref = data[:, :, 8:11], data[:, :, 11:14], data[:, :, 14:17]
+            pos, ref = data[:, :, 8:11], data[:, :, 14:17]
             fresh = data[:, :, 17] <= self.cfg.stale_s
             err = pos - ref
             anchored = bool(np.any(np.asarray(self.show.controller.anchoring.pin_mask(self.n))))
@@ -1032,19 +1032,25 @@ class Flight:
             rep["steps"] = int(len(t))
             rep["dt_s"] = self.dt
             compute = _metrics()
-            if compute is not None:
-                try:
-                    m = compute(
-                        self.show,
-                        t,
-                        pos - self.lift,
-                        vel,
-                        np.diff(vel, axis=0, prepend=vel[:1]) / self.dt,
-                    )
-                    for k2, v2 in dict(m).items():
-                        rep.setdefault(k2, v2)
-                except Exception as exc:  # noqa: BLE001  (metrics are a report extra)
-                    rep["metrics_error"] = f"{type(exc).__name__}: {exc}"
+            ok = self.phase_at_end_show
+            if compute is not None and ok.sum() >= 2:
+                # the metrics contract over the drones that flew the whole show (a lost or
+                # geofenced drone is reported in events and per-vehicle errors instead)
+                acc = data[:, :, 5:8]
+                m = compute(
+                    t,
+                    pos[:, ok] - self.lift,
+                    ref[:, ok] - self.lift,
+                    rho_min_m=self.rho_min,
+                    accel_enu_m_s2=acc[:, ok],
+                    formation_tolerance_m=float(self.show.safety.formation_tolerance_m),
+                    anchored=anchored,
+                )
+                rep["metrics_drones"] = [int(i) + 1 for i in np.flatnonzero(ok)]
+                for k2, v2 in dict(m).items():
+                    if k2 in ("steps", "dt_s"):
+                        continue
+                    rep[k2] = v2
         return rep
 
     # --- the whole thing ------------------------------------------------------------------------
