@@ -331,6 +331,8 @@ class LawTerms:
         ``(K, 2)`` pairs closer than d.
     saturated
         ``(N,)`` bool, the command was changed by the limits.
+    reference_m
+        ``(N, 3)`` the reference offsets h used, m.
     """
 
     consensus: np.ndarray
@@ -342,6 +344,7 @@ class LawTerms:
     vel_cmd: np.ndarray
     pairs_in_range: np.ndarray
     saturated: np.ndarray
+    reference_m: np.ndarray
 
     @property
     def avoidance(self) -> np.ndarray:
@@ -398,7 +401,7 @@ def evaluate_law(
     raw = u_c + ff + rep + tan
     acc, v_cmd = saturate(raw, vel_enu_m_s, dt_s, params.limits)
     sat = np.any(np.abs(acc - raw) > 1e-12 * (1.0 + np.abs(raw)), axis=1)
-    return LawTerms(u_c, ff, rep, tan, raw, acc, v_cmd, in_range, sat)
+    return LawTerms(u_c, ff, rep, tan, raw, acc, v_cmd, in_range, sat, h_m)
 
 
 class FormationController:
@@ -545,9 +548,14 @@ class FormationController:
             m = self._m_masked
         pos_c = pos if bool(finite.all()) else np.where(finite[:, None], pos, 0.0)
         vel_c = vel if bool(finite.all()) else np.where(finite[:, None], vel, 0.0)
-        h = self.reference.h(t_s)
-        hd = self.reference.hdot(t_s)
-        hdd = self.reference.hddot(t_s) if p.feedforward else np.zeros_like(h)
+        state = getattr(self.reference, "state", None)
+        if state is not None:  # one evaluation for h, hdot, hddot
+            h, hd, hdd = state(t_s)
+        else:
+            h, hd = self.reference.h(t_s), self.reference.hdot(t_s)
+            hdd = self.reference.hddot(t_s) if p.feedforward else None
+        if not p.feedforward or hdd is None:
+            hdd = np.zeros_like(h)
         pairs = self._candidate_pairs(pos, finite) if p.avoidance.enabled else None
         terms = evaluate_law(pos_c, vel_c, h, hd, hdd, p, dt_s, m=m, pairs=pairs,
                              integral_m_s=self._z if p.k3 is not None else None)

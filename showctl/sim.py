@@ -1,0 +1,292 @@
+"""Closed-loop simulation over the Backend protocol (the same loop ``fly`` can run).
+
+:func:`closed_loop` is the loop: read states from a :class:`showctl.backend.Backend`, step the
+:class:`showctl.control.FormationController`, send the setpoints, at a fixed period ``dt``. Time
+is injected: with no ``pace`` it runs in virtual time as fast as it can; ``fly`` passes a pacing
+function that sleeps until each tick. :class:`DoubleIntegratorBackend` is the in-process plant:
+``q' = v``, ``v' = u`` integrated exactly for an acceleration held over each step (zero-order
+hold), which is what the gains' discrete-time check assumes.
+
+Everything is show frame ENU (m, m/s, m/s^2).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from showctl.backend import Backend, Setpoints
+from showctl.control.gains import GainReport
+from showctl.control.law import FormationController, LawTerms
+from showctl.metrics import FlightMonitor
+
+
+class DoubleIntegratorBackend:
+    """In-process double integrators, one per drone.
+
+    Parameters
+    ----------
+    pos_enu_m
+        ``(N, 3)`` initial positions, m.
+    vel_enu_m_s
+        ``(N, 3)`` initial velocities, m/s (zeros when None).
+    dt_s
+        Step, s: each :meth:`send` advances the state by ``dt_s`` with the acceleration held.
+    """
+
+    def __init__(
+        self, pos_enu_m: np.ndarray, vel_enu_m_s: np.ndarray | None = None, *, dt_s: float
+    ) -> None:
+        self.pos = np.array(pos_enu_m, dtype=float)
+        self.vel = np.zeros_like(self.pos) if vel_enu_m_s is None else np.array(vel_enu_m_s,
+                                                                                   dtype=float)
+        self.dt_s = float(dt_s)
+
+    def states(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(pos_enu_m, vel_enu_m_s)``, each ``(N, 3)`` (fresh arrays every step)."""
+        return self.pos, self.vel
+
+    def send(self, setpoints: Setpoints) -> None:
+        """Hold ``setpoints.accel_enu_m_s2`` over one step (exact integration)."""
+        a = setpoints.accel_enu_m_s2
+        dt = self.dt_s
+        self.pos = self.pos + self.vel * dt + (0.5 * dt * dt) * a
+        self.vel = self.vel + a * dt
+
+
+Observer = Callable[[int, float, np.ndarray, np.ndarray, Setpoints, "LawTerms | None"], None]
+
+
+def closed_loop(
+    controller: FormationController,
+    backend: Backend,
+    *,
+    t0_s: float,
+    dt_s: float,
+    steps: int,
+    observer: Observer | None = None,
+    pace: Callable[[float], None] | None = None,
+    active: Callable[[], np.ndarray | None] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``steps`` loop ticks: states in, setpoints out.
+
+    Parameters
+    ----------
+    controller
+        The formation controller.
+    backend
+        Anything with ``states()`` and ``send(setpoints)``.
+    t0_s, dt_s
+        Show time of the first tick and the period, s.
+    steps
+        Number of ticks.
+    observer
+        Called every tick as ``observer(k, t_s, pos, vel, setpoints, terms)`` before the
+        setpoints are sent.
+    pace
+        Called with the show time of the next tick before it starts (e.g. sleep until then);
+        None runs in virtual time.
+    active
+        Returns the ``(N,)`` active mask (or None) at each tick.
+
+    Returns
+    -------
+    pos_enu_m, vel_enu_m_s
+        The states after the last tick.
+    """
+    for k in range(steps):
+        t = t0_s + k * dt_s
+        if pace is not None:
+            pace(t)
+        pos, vel = backend.states()
+        sp = controller.step(t, pos, vel, dt_s, active() if active is not None else None)
+        if observer is not None:
+            observer(k, t, pos, vel, sp, controller.last)
+        backend.send(sp)
+    return backend.states()
+
+
+@dataclass
+class SimResult:
+    """A simulated flight.
+
+    Attributes
+    ----------
+    t_s
+        ``(T,)`` recorded frame times, s (every ``record_every`` steps, and the end).
+    pos, vel
+        ``(T, N, 3)`` positions (m) and velocities (m/s).
+    accel
+        ``(T, N, 3)`` commanded acceleration from each frame on, m/s^2 (zeros at the end).
+    h
+        ``(T, N, 3)`` reference offsets, m.
+    avoid
+        ``(T, N, 3)`` avoidance term (repulsion + tangential, before saturation), m/s^2.
+    step_t_s, step_min_distance_m, formation_t_s, formation_error_m, mean_u_m_s2
+        Per-step series (every step; formation error every ``formation_every`` steps).
+    metrics
+        DESIGN.md metrics dict (plus ``steps``, ``dt_s``, ``wall_s``).
+    gain_report
+        Verification of the gains used.
+    dt_s, steps, record_every
+        Step, number of steps, recording decimation.
+    avoidance, anchoring
+        Whether avoidance and anchoring were on.
+    """
+
+    t_s: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    accel: np.ndarray
+    h: np.ndarray
+    avoid: np.ndarray
+    step_t_s: np.ndarray
+    step_min_distance_m: np.ndarray
+    formation_t_s: np.ndarray
+    formation_error_m: np.ndarray
+    mean_u_m_s2: np.ndarray
+    metrics: dict[str, Any]
+    gain_report: GainReport | None
+    dt_s: float
+    steps: int
+    record_every: int
+    avoidance: bool
+    anchoring: bool
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+def auto_record_every(n: int, steps: int, budget: int = 2_000_000) -> int:
+    """Recording decimation so that ``frames * N <= budget`` drone-frames per array."""
+    return max(1, math.ceil((steps + 1) * n / budget))
+
+
+def simulate(
+    show: Any,
+    *,
+    dt_s: float = 0.02,
+    avoidance: bool | None = None,
+    anchoring: bool | None = None,
+    duration_s: float | None = None,
+    record_every: int | None = None,
+    formation_every: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    clock: Callable[[], float] = time.perf_counter,
+) -> SimResult:
+    """Simulate a show in closed loop on in-process double integrators.
+
+    Parameters
+    ----------
+    show
+        A loaded ``showctl.show.Show``.
+    dt_s
+        Loop period and integration step, s.
+    avoidance, anchoring
+        Override the show's settings (``None`` keeps them).
+    duration_s
+        Simulated time, s (default: the show's ``duration_s``).
+    record_every
+        Keep every k-th frame in the result (default: automatic, bounded memory).
+    formation_every
+        Compute the exact formation error every k steps (default: every step up to 256 drones,
+        else about every 0.1 s).
+    progress
+        Called as ``progress(step, steps)`` about 100 times.
+    clock
+        Wall clock for ``wall_s`` only (injected; not used for the loop).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    showctl.errors.GainError
+        When the gains do not stabilise the show's graph.
+    """
+    ctrl = FormationController.from_show(show, anchoring=anchoring, avoidance=avoidance,
+                                         dt_s=dt_s)
+    p = ctrl.params
+    n = p.n
+    dur = float(show.duration_s if duration_s is None else duration_s)
+    steps = max(1, int(round(dur / dt_s)))
+    rec = record_every or auto_record_every(n, steps)
+    if formation_every is None:
+        formation_every = 1 if n <= 256 else max(1, int(round(0.1 / dt_s)))
+    mon = FlightMonitor(
+        n,
+        p.avoidance.rho_min,
+        float(show.safety.formation_tolerance_m),
+        p.anchored,
+        formation_every=formation_every,
+    )
+    nrec = steps // rec + 1 + (1 if steps % rec else 0)
+    out_t = np.zeros(nrec)
+    out_pos = np.zeros((nrec, n, 3))
+    out_vel = np.zeros((nrec, n, 3))
+    out_acc = np.zeros((nrec, n, 3))
+    out_h = np.zeros((nrec, n, 3))
+    out_av = np.zeros((nrec, n, 3))
+    ref = show.reference
+    avoid_on = p.avoidance.enabled
+    tick = max(1, steps // 100)
+    slot = 0
+
+    def observe(k: int, t: float, pos: np.ndarray, vel: np.ndarray, sp: Setpoints,
+                terms: LawTerms | None) -> None:
+        nonlocal slot
+        h = terms.reference_m if terms is not None else ref.h(t)
+        av = terms.avoidance if (terms is not None and avoid_on) else None
+        mon.update(t, pos, h, sp.accel_enu_m_s2, av)
+        if k % rec == 0:
+            out_t[slot] = t
+            out_pos[slot] = pos
+            out_vel[slot] = vel
+            out_acc[slot] = sp.accel_enu_m_s2
+            out_h[slot] = h
+            if av is not None:
+                out_av[slot] = av
+            slot += 1
+        if progress is not None and k % tick == 0:
+            progress(k, steps)
+
+    backend = DoubleIntegratorBackend(np.asarray(show.initial_enu_m, dtype=float), dt_s=dt_s)
+    w0 = clock()
+    pos, vel = closed_loop(ctrl, backend, t0_s=0.0, dt_s=dt_s, steps=steps, observer=observe)
+    t_end = steps * dt_s
+    h_end = ref.h(t_end)
+    mon.update(t_end, pos, h_end, None, None)
+    wall = clock() - w0
+    out_t[slot], out_pos[slot], out_vel[slot], out_h[slot] = t_end, pos, vel, h_end
+    slot += 1
+    if progress is not None:
+        progress(steps, steps)
+    metrics = mon.result()
+    metrics.update({"steps": steps, "dt_s": dt_s, "wall_s": wall, "duration_s": t_end,
+                    "avoidance": avoid_on})
+    return SimResult(
+        t_s=out_t[:slot],
+        pos=out_pos[:slot],
+        vel=out_vel[:slot],
+        accel=out_acc[:slot],
+        h=out_h[:slot],
+        avoid=out_av[:slot],
+        step_t_s=np.asarray(mon.t_s),
+        step_min_distance_m=np.asarray(mon.step_min_distance_m),
+        formation_t_s=np.asarray(mon.formation_t_s),
+        formation_error_m=np.asarray(mon.formation_error_m),
+        mean_u_m_s2=np.asarray(mon.mean_u_m_s2),
+        metrics=metrics,
+        gain_report=ctrl.gain_report if isinstance(ctrl.gain_report, GainReport) else None,
+        dt_s=dt_s,
+        steps=steps,
+        record_every=rec,
+        avoidance=avoid_on,
+        anchoring=p.anchored,
+        params={"k1": p.k1, "k2": p.k2, "k3": p.k3, "b": p.avoidance.b,
+                "rho_min": p.avoidance.rho_min, "d": p.avoidance.d, "delta": p.avoidance.delta},
+    )

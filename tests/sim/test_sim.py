@@ -1,0 +1,106 @@
+"""Closed-loop simulation of the shipped shows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from showctl.backend import Setpoints
+from showctl.control import FormationController
+from showctl.errors import GainError
+from showctl.show import load_show, load_show_dict
+from showctl.sim import DoubleIntegratorBackend, closed_loop, simulate
+
+SHOWS = Path(__file__).resolve().parents[2] / "shows"
+
+
+@pytest.fixture(scope="module")
+def paper() -> object:
+    return load_show(SHOWS / "paper_triangle.yaml")
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("avoidance", [False, True])
+def test_paper_scenario_converges(paper: object, avoidance: bool) -> None:
+    r = simulate(paper, dt_s=0.02, avoidance=avoidance)
+    m = r.metrics
+    assert m["duration_s"] == pytest.approx(30.0)
+    assert m["final_formation_error_m"] < 1e-3
+    assert m["collisions"] == 0
+    assert r.avoidance is avoidance and not r.anchoring
+    # the final shape is the paper's triangle up to a translation
+    e = r.pos[-1] - r.h[-1]
+    assert np.ptp(e, axis=0).max() < 1e-3
+    assert r.gain_report is not None and r.gain_report.stable
+
+
+@pytest.mark.timeout(60)
+def test_antipodal_switched_control_avoids_collisions() -> None:
+    show = load_show(SHOWS / "antipodal_12.yaml")
+    plain = simulate(show, dt_s=0.02, avoidance=False).metrics
+    switched = simulate(show, dt_s=0.02, avoidance=True).metrics
+    rho_min = 1.0
+    assert plain["min_inter_drone_distance_m"] < rho_min
+    assert plain["collisions"] > 0
+    assert switched["min_inter_drone_distance_m"] > rho_min
+    assert switched["collisions"] == 0
+    assert switched["final_formation_error_m"] < 0.05  # and they still get to the antipodes
+    assert switched["peak_avoidance_accel_m_s2"] > 0
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("name", ["paper_triangle.yaml", "antipodal_12.yaml"])
+def test_halving_dt_changes_metrics_by_less_than_one_percent(name: str) -> None:
+    show = load_show(SHOWS / name)
+    a = simulate(show, dt_s=0.02).metrics
+    b = simulate(show, dt_s=0.01).metrics
+    keys = ["min_inter_drone_distance_m", "time_to_formation_s", "mean_control_effort",
+            "max_tracking_error_m", "formation_coherence", "peak_avoidance_accel_m_s2"]
+    for k in keys:
+        if a[k] == 0 and b[k] == 0:
+            continue
+        assert abs(a[k] - b[k]) <= 0.01 * abs(b[k]), (k, a[k], b[k])
+    # the final error is tiny in both; compare in absolute terms
+    assert abs(a["final_formation_error_m"] - b["final_formation_error_m"]) < 1e-4
+
+
+def test_double_integrator_is_exact_under_constant_acceleration() -> None:
+    be = DoubleIntegratorBackend(np.zeros((2, 3)), np.array([[1.0, 0, 0], [0, 0, 0]]), dt_s=0.1)
+    acc = np.array([[0.0, 2.0, 0.0], [0.0, 0.0, -1.0]])
+    for _ in range(10):
+        be.send(Setpoints(acc, np.zeros((2, 3))))
+    pos, vel = be.states()
+    assert pos[0] == pytest.approx([1.0, 1.0, 0.0])  # x = v t, y = a t^2 / 2
+    assert pos[1] == pytest.approx([0.0, 0.0, -0.5])
+    assert vel[0] == pytest.approx([1.0, 2.0, 0.0])
+
+
+def test_closed_loop_runs_any_backend(paper: object) -> None:
+    class Recorder(DoubleIntegratorBackend):
+        sent = 0
+
+        def send(self, setpoints: Setpoints) -> None:
+            type(self).sent += 1
+            super().send(setpoints)
+
+    ctrl = FormationController.from_show(paper, dt_s=0.05)
+    paced: list[float] = []
+    be = Recorder(paper.initial_enu_m, dt_s=0.05)  # type: ignore[attr-defined]
+    pos, _ = closed_loop(ctrl, be, t0_s=0.0, dt_s=0.05, steps=20, pace=paced.append)
+    assert Recorder.sent == 20
+    assert paced == pytest.approx([0.05 * k for k in range(20)])
+    assert not np.allclose(pos, paper.initial_enu_m)  # type: ignore[attr-defined]
+
+
+def test_unstable_gains_refused_before_flying(paper: object) -> None:
+    raw = dict(paper.raw)  # type: ignore[attr-defined]
+    raw["graph"] = {"kind": "directed-ring"}
+    raw["drones"] = 12
+    raw["initial"] = [[3.0 * i, 0.0] for i in range(12)]
+    raw["formations"] = [{"t": 0, "offsets": [[3.0 * i, 5.0] for i in range(12)]}]
+    raw["controller"] = {"k1": 5.0, "k2": 0.2, "anchoring": {"enabled": False}}
+    show = load_show_dict(raw)
+    with pytest.raises(GainError, match="do not stabilise"):
+        simulate(show, dt_s=0.02)
