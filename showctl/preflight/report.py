@@ -1,0 +1,194 @@
+"""Findings and reports of the preflight checks: data objects, a text table and JSON.
+
+A :class:`Finding` is one failed check: which check, which drones (1-based), when (show time, s),
+the measured value and the limit it broke, and a sentence. A :class:`PreflightReport` holds the
+findings of a run together with the checks that were run and the figures they measured, so a
+passing report still says *how* safe the show is (closest approach, peak speeds, ...).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One failed check.
+
+    Attributes
+    ----------
+    check
+        Name of the check (e.g. ``"min_distance"``, ``"horizontal_speed"``, ``"battery"``).
+    drones
+        1-based numbers of the drones concerned (empty when the finding is about the show).
+    t_s
+        Show time of the worst case, s (``None`` when not a moment in the show).
+    value
+        The measured value, in the check's unit (``unit``).
+    limit
+        The limit the value broke, same unit.
+    message
+        One sentence for the operator.
+    unit
+        Unit of ``value`` and ``limit`` (``"m"``, ``"m/s"``, ...).
+    """
+
+    check: str
+    drones: tuple[int, ...]
+    t_s: float | None
+    value: float | None
+    limit: float | None
+    message: str
+    unit: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict (non-finite floats become ``null`` or strings)."""
+        return {
+            "check": self.check,
+            "drones": list(self.drones),
+            "t_s": _num(self.t_s),
+            "value": _num(self.value),
+            "limit": _num(self.limit),
+            "unit": self.unit,
+            "message": self.message,
+        }
+
+
+def _num(x: float | None) -> float | str | None:
+    if x is None:
+        return None
+    x = float(x)
+    if math.isfinite(x):
+        return x
+    return "inf" if x > 0 else ("-inf" if x < 0 else None)
+
+
+@dataclass
+class PreflightReport:
+    """The outcome of a set of preflight checks.
+
+    Attributes
+    ----------
+    findings
+        Every failed check (empty when the show passed).
+    checks
+        Names of the checks that were run (a check that ran and is absent from ``findings``
+        passed).
+    figures
+        Measured figures, SI units in the key names (``min_distance_m``,
+        ``max_horizontal_speed_m_s``, ...), for the operator and the JSON.
+    show
+        Name of the show file checked.
+    """
+
+    findings: list[Finding] = field(default_factory=list)
+    checks: list[str] = field(default_factory=list)
+    figures: dict[str, Any] = field(default_factory=dict)
+    show: str = ""
+
+    @property
+    def passed(self) -> bool:
+        """True when no check failed."""
+        return not self.findings
+
+    def failed_checks(self) -> list[str]:
+        """Names of the checks with at least one finding, in the order they were run."""
+        bad = {f.check for f in self.findings}
+        order = [c for c in self.checks if c in bad]
+        return order + sorted(bad - set(order))
+
+    def extend(self, other: PreflightReport) -> None:
+        """Append another report's findings, checks and figures to this one."""
+        self.findings.extend(other.findings)
+        self.checks.extend(c for c in other.checks if c not in self.checks)
+        self.figures.update(other.figures)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict: ``passed``, ``show``, ``checks``, ``failed``, ``findings``,
+        ``figures``."""
+        return {
+            "show": self.show,
+            "passed": self.passed,
+            "checks": list(self.checks),
+            "failed": self.failed_checks(),
+            "findings": [f.as_dict() for f in self.findings],
+            "figures": _jsonable(self.figures),
+        }
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float):
+        return _num(obj)
+    if hasattr(obj, "item") and callable(obj.item):  # numpy scalar
+        return _jsonable(obj.item())
+    if hasattr(obj, "tolist"):  # numpy array
+        return _jsonable(obj.tolist())
+    return obj
+
+
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return "-"
+    if not math.isfinite(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.3f}".rstrip("0").rstrip(".") if abs(x) < 1e5 else f"{x:.4g}"
+
+
+def _drones(d: tuple[int, ...], most: int = 6) -> str:
+    if not d:
+        return "-"
+    shown = ", ".join(str(i) for i in d[:most])
+    return shown + (f" +{len(d) - most}" if len(d) > most else "")
+
+
+def format_table(findings: list[Finding], max_rows: int = 40) -> str:
+    """The findings as a plain-text table (at most ``max_rows`` rows, then a count)."""
+    head = ("check", "drones", "t (s)", "value", "limit", "message")
+    rows = [
+        (
+            f.check,
+            _drones(f.drones),
+            _fmt(f.t_s),
+            _fmt(f.value) + (f" {f.unit}" if f.unit and f.value is not None else ""),
+            _fmt(f.limit) + (f" {f.unit}" if f.unit and f.limit is not None else ""),
+            f.message,
+        )
+        for f in findings[:max_rows]
+    ]
+    widths = [max(len(r[c]) for r in [head, *rows]) for c in range(5)]
+    lines = []
+    for r in [head, *rows]:
+        cells = [r[c].ljust(widths[c]) for c in range(5)]
+        lines.append("  ".join(cells) + "  " + r[5])
+    lines.insert(1, "  ".join("-" * w for w in widths) + "  " + "-" * 7)
+    if len(findings) > max_rows:
+        lines.append(f"... and {len(findings) - max_rows} more findings (all in --json)")
+    return "\n".join(lines)
+
+
+def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as JSON to ``path`` atomically (temporary file in the same folder, then
+    rename), so a reader never sees a half-written file."""
+    target = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(target))
+    fd, tmp = tempfile.mkstemp(prefix=".preflight-", suffix=".json", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(data, f, indent=2, allow_nan=False)
+            f.write("\n")
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
