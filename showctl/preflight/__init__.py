@@ -12,6 +12,9 @@ a run is a :class:`PreflightReport`.
 
 from __future__ import annotations
 
+from showctl.preflight.checks import static_checks
+from showctl.preflight.live import live_checks
+from showctl.preflight.plan import plan_checks
 from showctl.preflight.report import Finding, PreflightReport, format_table, write_json_atomic
 from showctl.preflight.static import reference_checks
 
@@ -19,6 +22,9 @@ __all__ = [
     "Finding",
     "PreflightReport",
     "format_table",
+    "live_checks",
+    "plan_checks",
     "reference_checks",
+    "static_checks",
     "write_json_atomic",
 ]

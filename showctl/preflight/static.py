@@ -360,7 +360,7 @@ def _refine_drone(
         evaluated += h.shape[0] * h.shape[1]
         q = chk.q(h, hd, hdd)  # (P, S+1)
         bad = q > thr
-        hit = bad.any(axis=1)
+        hit = np.asarray(bad.any(axis=1))
         if hit.any():
             rows, cols = np.nonzero(bad)
             worst.add(drone[rows], q[rows, cols], tt[rows, cols])
@@ -424,7 +424,7 @@ def _refine_pairs(
         evaluated += r.shape[0] * r.shape[1]
         dist = _nrm(r)
         bad = dist < thr
-        hit = bad.any(axis=1)
+        hit = np.asarray(bad.any(axis=1))
         if hit.any():
             rows, cols = np.nonzero(bad)
             log.add(i[rows] * n + j[rows], dist[rows, cols], tt[rows, cols],
@@ -601,7 +601,7 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
     report.checks = list(dict.fromkeys(report.checks))
     report.findings += _pair_findings(show, log, thr_d)
     for chk, w in zip(checks, worst, strict=True):
-        report.findings += _drone_findings(show, chk, w, lift)
+        report.findings += _drone_findings(show, chk, w, lift, dt_s)
     if av.enabled:
         report.checks += ["avoidance_room", "closing_speed"]
         report.findings += _avoidance_findings(show, gmin, closing, log)
@@ -676,7 +676,9 @@ def _pair_findings(show: Show, log: _PairLog, thr: float) -> list[Finding]:
     return out
 
 
-def _drone_findings(show: Show, chk: _DroneCheck, w: _Worst, lift: np.ndarray) -> list[Finding]:
+def _drone_findings(
+    show: Show, chk: _DroneCheck, w: _Worst, lift: np.ndarray, dt_s: float
+) -> list[Finding]:
     bad = np.flatnonzero(np.isfinite(w.q) & (w.q > -np.inf) & ~np.isnan(w.t))
     if not len(bad):
         return []
@@ -684,27 +686,53 @@ def _drone_findings(show: Show, chk: _DroneCheck, w: _Worst, lift: np.ndarray) -
     h = h + lift
     # group drones whose worst moment is the same (e.g. a whole formation moving too fast)
     groups: dict[float, list[int]] = {}
-    for k, d in enumerate(bad):
-        groups.setdefault(round(float(w.t[d]), 3), []).append(k)
+    for k, di in enumerate(bad):
+        groups.setdefault(round(float(w.t[di]), 3), []).append(k)
     out: list[Finding] = []
     for tkey in sorted(groups):
         ks = groups[tkey]
-        kw = max(ks, key=lambda k: w.q[bad[k]])
-        d = int(bad[kw])
-        value, limit, what = chk.report(float(w.q[d]), h[kw], hd[kw])
+        kw = max(ks, key=lambda k: float(w.q[bad[k]]))
+        dd = int(bad[kw])
+        q0, t0 = float(w.q[dd]), float(w.t[dd])
+        hk, hdk = h[kw], hd[kw]
+        if not w.unproven[dd]:
+            q0, t0, hk, hdk = _polish_drone(show, chk, lift, dd, q0, t0, dt_s)
+        value, limit, what = chk.report(q0, hk, hdk)
         drones = tuple(int(bad[k]) + 1 for k in ks)
         who = f"drone {drones[0]}" if len(drones) == 1 else f"drones {_names(drones)}"
-        proof = " (not proven safe between samples)" if w.unproven[d] else ""
+        proof = " (not proven safe between samples)" if w.unproven[dd] else ""
         span = ""
-        if w.last[d] - w.first[d] > 1e-6:
-            span = f"; from t = {w.first[d]:.2f} to {w.last[d]:.2f} s"
+        if w.last[dd] - w.first[dd] > 1e-6:
+            span = f"; from t = {w.first[dd]:.2f} to {w.last[dd]:.2f} s"
         out.append(
             Finding(
-                chk.name, drones, float(w.t[d]), value, limit,
-                f"{who} {what} at t = {float(w.t[d]):.3f} s{span}{proof}", chk.unit,
+                chk.name, drones, t0, value, limit,
+                f"{who} {what} at t = {t0:.3f} s{span}{proof}", chk.unit,
             )
         )
     return out
+
+
+def _polish_drone(
+    show: Show, chk: _DroneCheck, lift: np.ndarray, d: int, q0: float, t0: float, dt_s: float
+) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """The worst value of one drone's check near ``t0`` (bounded 1-D search, 0.1 ms)."""
+    ref = show.reference
+
+    def state(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        h, hd, hdd = eval_items(ref, np.array([d]), np.array([t]))
+        return h + lift, hd, hdd
+
+    def negq(t: float) -> float:
+        return -float(chk.q(*state(t))[0])
+
+    lo, hi = max(0.0, t0 - dt_s), min(float(show.duration_s), t0 + dt_s)
+    if hi > lo:
+        res = minimize_scalar(negq, bounds=(lo, hi), method="bounded", options={"xatol": 1e-4})
+        if -res.fun > q0:
+            q0, t0 = float(-res.fun), float(res.x)
+    h, hd, _ = state(t0)
+    return q0, t0, h[0], hd[0]
 
 
 def _names(d: tuple[int, ...]) -> str:
