@@ -1,0 +1,156 @@
+"""PX4 flavour against a pymavlink ground station over real loopback UDP."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavc
+
+from sitl_gcs import px4_mode
+
+ARM = mavc.MAV_CMD_COMPONENT_ARM_DISARM
+SET_MODE = mavc.MAV_CMD_DO_SET_MODE
+CUSTOM = mavc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+@pytest.mark.timeout(30)
+def test_heartbeats_from_every_sysid_on_own_ports(emu_factory):
+    emu, gcs = emu_factory(n=4, gcs=4)
+    for k, g in enumerate(gcs):
+        hb = g.heartbeat(k + 1, timeout=3.0)
+        assert hb is not None, f"no heartbeat from sysid {k + 1}"
+        assert hb.type == mavc.MAV_TYPE_QUADROTOR
+        assert hb.autopilot == mavc.MAV_AUTOPILOT_PX4
+        assert hb.base_mode & CUSTOM
+        assert px4_mode(hb) == (4, 3)  # boots in AUTO.LOITER
+    # each vehicle has its own local origin: LOCAL_POSITION_NED near 0 for all, GLOBAL differs
+    lat = []
+    for k, g in enumerate(gcs):
+        lp = g.wait("LOCAL_POSITION_NED", lambda m: True, 2.0)
+        gp = g.wait("GLOBAL_POSITION_INT", lambda m: True, 2.0)
+        assert abs(lp.x) < 0.01 and abs(lp.y) < 0.01
+        lat.append((gp.lat, gp.lon))
+    assert len(set(lat)) == 4
+
+
+@pytest.mark.timeout(30)
+def test_arming_denied_before_fix_then_accepted(emu_factory):
+    emu, (g,) = emu_factory(gps_fix_delay_s=3.0, ekf_ready_delay_s=3.5)
+    hb = g.heartbeat(1)
+    assert hb.system_status == mavc.MAV_STATE_UNINIT  # PX4: not ready to arm yet
+    gps = g.wait("GPS_RAW_INT", timeout=2.0)
+    assert gps.fix_type < 3
+    assert g.ack(1, ARM, 1) == mavc.MAV_RESULT_TEMPORARILY_REJECTED
+    txt = g.wait("STATUSTEXT", timeout=2.0)
+    assert txt is not None and "Arming denied" in txt.text
+    assert not emu.vehicles[0].armed
+    assert emu.wait_until(lambda: emu.sim_time() > 3.7, 6.0)
+    g.drain()
+    assert g.heartbeat(1).system_status == mavc.MAV_STATE_STANDBY
+    assert g.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, 2.0) is not None
+    assert g.ack(1, ARM, 1) == mavc.MAV_RESULT_ACCEPTED
+    hb = g.heartbeat(1)
+    assert hb.base_mode & mavc.MAV_MODE_FLAG_SAFETY_ARMED
+    assert emu.vehicles[0].armed
+
+
+@pytest.mark.timeout(40)
+def test_takeoff_climbs_then_loiter_and_land_disarms(emu_factory):
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3, speedup=2.0)
+    assert emu.wait_until(lambda: emu.sim_time() > 0.5, 3.0)
+    assert g.ack(1, ARM, 1) == mavc.MAV_RESULT_ACCEPTED
+    nan = math.nan
+    assert g.ack(1, mavc.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan) == 0
+    # PX4 ramps the takeoff: after 1 s sim it is still low
+    assert emu.wait_until(lambda: emu.sim_time() > 1.5, 3.0)
+    z_early = emu.vehicles[0].pos_enu_m[2]
+    assert emu.wait_until(lambda: emu.vehicles[0].mode == "AUTO.LOITER", 10.0)
+    z = emu.vehicles[0].pos_enu_m[2]
+    assert z_early < 1.0
+    assert z == pytest.approx(2.5, abs=0.15)  # MIS_TAKEOFF_ALT
+    gp = g.latest("GLOBAL_POSITION_INT")
+    assert gp.relative_alt == pytest.approx(2500, abs=200)
+    hb = g.heartbeat(1)
+    assert px4_mode(hb) == (4, 3)
+    assert g.ack(1, mavc.MAV_CMD_NAV_LAND) == 0
+    assert emu.wait_until(lambda: not emu.vehicles[0].armed, 15.0)
+    assert emu.vehicles[0].landed
+
+
+@pytest.mark.timeout(30)
+def test_armed_without_takeoff_disarms_after_10s(emu_factory):
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.1, ekf_ready_delay_s=0.1, speedup=4.0)
+    assert emu.wait_until(lambda: emu.sim_time() > 0.3, 3.0)
+    assert g.ack(1, ARM, 1) == 0
+    t_arm = emu.sim_time()
+    assert emu.wait_until(lambda: not emu.vehicles[0].armed, 6.0)
+    assert 9.5 < emu.sim_time() - t_arm < 11.0
+
+
+@pytest.mark.timeout(60)
+def test_offboard_needs_stream_velocity_moves_and_failsafe(emu_factory):
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3)
+    assert emu.wait_until(lambda: emu.sim_time() > 0.5, 3.0)
+    assert g.ack(1, ARM, 1) == 0
+    # no stream: ACCEPTED then TEMPORARILY_REJECTED, mode stays AUTO.LOITER
+    acks = g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)
+    assert [a.result for a in acks] == [0, mavc.MAV_RESULT_TEMPORARILY_REJECTED]
+    g.drain()
+    assert px4_mode(g.heartbeat(1)) == (4, 3)
+    # stream 1.5 s at 10 Hz (climb 1 m/s), then OFFBOARD is entered
+    g.stream_for(1.5, lambda: g.velocity(1, 0, 0, -1.0))
+    acks = g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)
+    assert [a.result for a in acks] == [0, 0]
+    g.stream_for(3.0, lambda: g.velocity(1, 0, 0, -1.0))
+    hb = g.heartbeat(1)
+    assert px4_mode(hb) == (6, 0)
+    z = emu.vehicles[0].pos_enu_m[2]
+    assert 1.5 < z < 3.5
+    # 2 m/s north
+    x0 = emu.vehicles[0].pos_enu_m.copy()
+    g.stream_for(3.0, lambda: g.velocity(1, 2.0, 0, 0))
+    v = emu.vehicles[0].vel_enu_m_s
+    assert v[1] == pytest.approx(2.0, abs=0.1) and abs(v[0]) < 0.05 and abs(v[2]) < 0.1
+    assert emu.vehicles[0].pos_enu_m[1] - x0[1] > 4.0
+    lp = g.latest("LOCAL_POSITION_NED")
+    assert lp.vx == pytest.approx(2.0, abs=0.15)
+    # stop streaming: failsafe to POSCTL after COM_OF_LOSS_T (1 s), vehicle brakes and sinks
+    t_stop = emu.sim_time()
+    assert emu.wait_until(lambda: emu.vehicles[0].mode == "POSCTL", 3.0)
+    dt = emu.sim_time() - t_stop
+    assert 1.0 < dt < 1.8
+    hb = g.heartbeat(1)
+    assert px4_mode(hb) == (3, 0) and hb.system_status == mavc.MAV_STATE_CRITICAL
+    z1 = emu.vehicles[0].pos_enu_m[2]
+    g.collect(1.5)
+    assert emu.vehicles[0].pos_enu_m[2] < z1 - 0.5
+    assert np.linalg.norm(emu.vehicles[0].vel_enu_m_s[:2]) < 0.1
+
+
+@pytest.mark.timeout(40)
+def test_px4_type_mask_is_per_axis(emu_factory):
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3)
+    assert emu.wait_until(lambda: emu.sim_time() > 0.5, 3.0)
+    assert g.ack(1, ARM, 1) == 0
+    # position x-y (hold 0, 0) + climb velocity on z: PX4 mixes them per axis
+    mask = 0b110111111000 | 0b000000000100  # ignore z pos, vx, vy, accel; keep x, y, vz
+    mask = (mavc.POSITION_TARGET_TYPEMASK_Z_IGNORE | mavc.POSITION_TARGET_TYPEMASK_VX_IGNORE
+            | mavc.POSITION_TARGET_TYPEMASK_VY_IGNORE | mavc.POSITION_TARGET_TYPEMASK_AX_IGNORE
+            | mavc.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavc.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+            | mavc.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+            | mavc.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+    send = lambda: g.setpoint(1, mask, pos=(3.0, -2.0, 0.0), vel=(0.0, 0.0, -1.0))  # noqa: E731
+    g.stream_for(1.3, send)
+    assert [a.result for a in g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
+    g.stream_for(4.0, send)
+    p = emu.vehicles[0].pos_enu_m
+    assert p[1] == pytest.approx(3.0, abs=0.5)  # north 3 m
+    assert p[0] == pytest.approx(-2.0, abs=0.5)  # east -2 m
+    assert p[2] > 2.0  # climbing at 1 m/s
+    # acceleration only on every axis (3135): honoured, with z kept by 0 acceleration
+    v0 = emu.vehicles[0].vel_enu_m_s.copy()
+    g.stream_for(1.0, lambda: g.setpoint(1, 3135, acc=(0.0, 1.0, 0.0)))
+    v1 = emu.vehicles[0].vel_enu_m_s
+    assert v1[0] - v0[0] > 0.7  # east accelerating ~1 m/s^2
