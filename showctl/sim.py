@@ -59,6 +59,49 @@ class DoubleIntegratorBackend:
         self.vel = self.vel + a * dt
 
 
+class BlockReference:
+    """The show's reference sampled ahead in blocks on the loop's time grid (simulation only).
+
+    ``state(t)`` returns exactly what ``reference.state(t)`` would (same vectorised formulas),
+    but evaluates ``block`` ticks at once, which removes a per-step overhead that dominates for
+    large shows. Times off the grid fall through to the wrapped reference.
+    """
+
+    def __init__(self, reference: Any, *, t0_s: float, dt_s: float, block: int = 64) -> None:
+        self._ref = reference
+        self._t0 = float(t0_s)
+        self._dt = float(dt_s)
+        self._block = int(block)
+        self._start = -1
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def state(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(h, hdot, hddot)``, each ``(N, 3)``, at ``t_s``."""
+        kf = (t_s - self._t0) / self._dt
+        k = int(round(kf))
+        if abs(kf - k) > 1e-9 or k < 0:
+            return self._ref.state(t_s)  # type: ignore[no-any-return]
+        if self._cache is None or not (self._start <= k < self._start + self._block):
+            self._start = k
+            ts = self._t0 + self._dt * np.arange(k, k + self._block)
+            self._cache = self._ref.sample(ts)
+        h, hd, hdd = self._cache
+        m = k - self._start
+        return h[m], hd[m], hdd[m]
+
+    def h(self, t_s: float) -> np.ndarray:
+        """Offsets ``(N, 3)`` at ``t_s``, m."""
+        return self.state(t_s)[0]
+
+    def hdot(self, t_s: float) -> np.ndarray:
+        """Offset rates ``(N, 3)`` at ``t_s``, m/s."""
+        return self.state(t_s)[1]
+
+    def hddot(self, t_s: float) -> np.ndarray:
+        """Offset accelerations ``(N, 3)`` at ``t_s``, m/s^2."""
+        return self.state(t_s)[2]
+
+
 Observer = Callable[[int, float, np.ndarray, np.ndarray, Setpoints, "LawTerms | None"], None]
 
 
@@ -210,6 +253,8 @@ def simulate(
     """
     ctrl = FormationController.from_show(show, anchoring=anchoring, avoidance=avoidance,
                                          dt_s=dt_s)
+    if hasattr(show.reference, "sample"):
+        ctrl.reference = BlockReference(show.reference, t0_s=0.0, dt_s=dt_s)
     p = ctrl.params
     n = p.n
     dur = float(show.duration_s if duration_s is None else duration_s)

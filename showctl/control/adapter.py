@@ -128,7 +128,7 @@ def params_from_show(
         raise GainError(refusal(show, report))
     av = show.controller.avoidance
     pin = pin_for_show(show, anchoring)
-    skin = max(0.5, 0.5 * float(av.d))
+    skin = min(1.0, float(av.d))  # Verlet skin: rebuild after 0.5 m of motion
     params = LawParams(
         k1=report.k1,
         k2=report.k2,

@@ -51,8 +51,8 @@ from scipy.spatial import cKDTree
 
 from showctl.backend import Setpoints
 
-_Z_HAT = np.array([0.0, 0.0, 1.0])
 _GOLDEN = math.pi * (3.0 - math.sqrt(5.0))
+_ONES3 = np.ones(3)
 
 
 @dataclass(frozen=True)
@@ -232,44 +232,72 @@ def pair_forces(
     if pairs.size == 0:
         return rep, tan, pairs.reshape(0, 2)
     i, j = pairs[:, 0], pairs[:, 1]
-    r = pos_enu_m[i] - pos_enu_m[j]
-    rho = np.sqrt(np.einsum("ij,ij->i", r, r))
-    keep = rho < av.d
-    if not keep.any():
-        return rep, tan, pairs[:0]
-    i, j, r, rho = i[keep], j[keep], r[keep], rho[keep]
+    # np.take is several times faster than fancy indexing for row gathers
+    r = np.take(pos_enu_m, i, axis=0)
+    r -= np.take(pos_enu_m, j, axis=0)
+    rho2 = np.square(r) @ _ONES3  # faster than einsum for (K, 3)
+    keep = rho2 < av.d * av.d
+    if not keep.all():
+        idx = np.flatnonzero(keep)
+        if idx.size == 0:
+            return rep, tan, pairs[:0]
+        i, j = np.take(i, idx), np.take(j, idx)
+        r, rho2 = np.take(r, idx, axis=0), np.take(rho2, idx)
+    rho = np.sqrt(rho2)
     coincident = rho < 1e-9
     if coincident.any():
         ang = _GOLDEN * (i[coincident] * 7919 + j[coincident]).astype(float)
         r = r.copy()
         r[coincident] = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1) * 1e-9
         rho = np.where(coincident, 1e-9, rho)
-    rho_c = np.maximum(rho, av.rho_min + av.floor_m)
-    scale = av.b / (rho * (rho_c - av.rho_min) ** 2)
-    f = r * scale[:, None]
+    gap = np.maximum(rho, av.rho_min + av.floor_m) - av.rho_min
+    scale = av.b / (rho * gap * gap)
+    f = np.ascontiguousarray((r * scale[:, None]).T)  # (3, K)
     for ax in range(3):
-        rep[:, ax] = np.bincount(i, f[:, ax], n) - np.bincount(j, f[:, ax], n)
+        rep[:, ax] = np.bincount(i, f[ax], n) - np.bincount(j, f[ax], n)
     if av.delta != 0.0:
-        count = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
-        turned = np.cross(vel_enu_m_s, _Z_HAT)  # [v_y, -v_x, 0]
-        tan = av.delta * count[:, None] * turned
+        w = av.delta * np.bincount(np.concatenate([i, j]), minlength=n)
+        # delta (v_i x z_hat) = delta [v_y, -v_x, 0], once per pair in range
+        tan[:, 0] = w * vel_enu_m_s[:, 1]
+        tan[:, 1] = -w * vel_enu_m_s[:, 0]
     return rep, tan, np.stack([i, j], axis=1)
 
 
-def _sat_rows(x: np.ndarray, h_max: float, v_max: float, tot_max: float) -> np.ndarray:
-    """Saturate rows: horizontal norm <= h_max, |z| <= v_max, then total norm <= tot_max."""
-    out = x.copy()
+def _sat_rows(
+    x: np.ndarray, h_max: float, v_max: float, tot_max: float
+) -> tuple[np.ndarray, bool]:
+    """Saturate rows: horizontal norm <= h_max, |z| <= v_max, then total norm <= tot_max.
+
+    Returns the result (``x`` itself when nothing exceeds) and whether anything changed.
+    """
+    out = x
+    changed = False
+    xy2 = x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1]
     if math.isfinite(h_max):
-        hn = np.hypot(out[:, 0], out[:, 1])
-        s = np.minimum(1.0, h_max / np.maximum(hn, 1e-300))
-        out[:, 0] *= s
-        out[:, 1] *= s
+        over = np.flatnonzero(xy2 > h_max * h_max)
+        if over.size:
+            out = out.copy()
+            changed = True
+            s = h_max / np.sqrt(xy2[over])
+            out[over, 0] *= s
+            out[over, 1] *= s
+            xy2[over] = h_max * h_max
     if math.isfinite(v_max):
-        np.clip(out[:, 2], -v_max, v_max, out=out[:, 2])
+        over = np.flatnonzero(np.abs(out[:, 2]) > v_max)
+        if over.size:
+            if not changed:
+                out = out.copy()
+                changed = True
+            out[over, 2] = np.clip(out[over, 2], -v_max, v_max)
     if math.isfinite(tot_max):
-        tn = np.sqrt(np.einsum("ij,ij->i", out, out))
-        out *= np.minimum(1.0, tot_max / np.maximum(tn, 1e-300))[:, None]
-    return out
+        n2 = xy2 + out[:, 2] * out[:, 2]
+        over = np.flatnonzero(n2 > tot_max * tot_max)
+        if over.size:
+            if not changed:
+                out = out.copy()
+                changed = True
+            out[over] *= (tot_max / np.sqrt(n2[over]))[:, None]
+    return out, changed
 
 
 def saturate(
@@ -299,13 +327,16 @@ def saturate(
         fast).
     """
     lim = limits
-    a1 = _sat_rows(accel_enu_m_s2, lim.max_horizontal_accel_m_s2, lim.max_vertical_accel_m_s2,
-                   lim.max_accel_m_s2)
-    v_cmd = _sat_rows(vel_enu_m_s + a1 * dt_s, lim.max_horizontal_speed_m_s,
-                      lim.max_vertical_speed_m_s, lim.max_speed_m_s)
+    a1, _ = _sat_rows(accel_enu_m_s2, lim.max_horizontal_accel_m_s2,
+                      lim.max_vertical_accel_m_s2, lim.max_accel_m_s2)
+    v_try = vel_enu_m_s + a1 * dt_s
+    v_cmd, v_changed = _sat_rows(v_try, lim.max_horizontal_speed_m_s,
+                                 lim.max_vertical_speed_m_s, lim.max_speed_m_s)
+    if not v_changed:
+        return a1, v_try
     a2 = (v_cmd - vel_enu_m_s) / dt_s
-    a = _sat_rows(a2, lim.max_horizontal_accel_m_s2, lim.max_vertical_accel_m_s2,
-                  lim.max_accel_m_s2)
+    a, _ = _sat_rows(a2, lim.max_horizontal_accel_m_s2, lim.max_vertical_accel_m_s2,
+                     lim.max_accel_m_s2)
     return a, vel_enu_m_s + a * dt_s
 
 
@@ -330,7 +361,8 @@ class LawTerms:
     pairs_in_range
         ``(K, 2)`` pairs closer than d.
     saturated
-        ``(N,)`` bool, the command was changed by the limits.
+        ``(N,)`` bool, the command was changed by the limits (computed only with the integral
+        term, else ``None``).
     reference_m
         ``(N, 3)`` the reference offsets h used, m.
     """
@@ -343,7 +375,7 @@ class LawTerms:
     accel: np.ndarray
     vel_cmd: np.ndarray
     pairs_in_range: np.ndarray
-    saturated: np.ndarray
+    saturated: np.ndarray | None
     reference_m: np.ndarray
 
     @property
@@ -400,7 +432,9 @@ def evaluate_law(
         in_range = np.zeros((0, 2), dtype=np.int64)
     raw = u_c + ff + rep + tan
     acc, v_cmd = saturate(raw, vel_enu_m_s, dt_s, params.limits)
-    sat = np.any(np.abs(acc - raw) > 1e-12 * (1.0 + np.abs(raw)), axis=1)
+    sat = None
+    if params.k3 is not None:  # needed for conditional integration only
+        sat = np.any(np.abs(acc - raw) > 1e-12 * (1.0 + np.abs(raw)), axis=1)
     return LawTerms(u_c, ff, rep, tan, raw, acc, v_cmd, in_range, sat, h_m)
 
 
@@ -489,7 +523,7 @@ class FormationController:
         skin = self.params.skin_m
         if self._pairs is not None and self._pairs_pos is not None:
             moved = pos - self._pairs_pos
-            if np.all(finite) and float(np.einsum("ij,ij->i", moved, moved).max(initial=0.0)) <= (
+            if np.all(finite) and float((np.square(moved) @ _ONES3).max(initial=0.0)) <= (
                 0.5 * skin
             ) ** 2:
                 return self._pairs
@@ -535,7 +569,10 @@ class FormationController:
         p = self.params
         pos = np.asarray(pos_enu_m, dtype=float)
         vel = np.asarray(vel_enu_m_s, dtype=float)
-        finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
+        if math.isfinite(float(pos.sum() + vel.sum())):  # one reduction in the common case
+            finite = np.ones(p.n, dtype=bool)
+        else:
+            finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
         act = finite if active is None else (np.asarray(active, dtype=bool) & finite)
         all_active = bool(act.all())
         if all_active:
@@ -564,7 +601,7 @@ class FormationController:
             acc = np.where(act[:, None], acc, 0.0)
             v_cmd = np.where(act[:, None], v_cmd, vel_c)
             terms = replace(terms, accel=acc, vel_cmd=v_cmd)
-        if p.k3 is not None:
+        if p.k3 is not None and terms.saturated is not None:
             grow = act & ~terms.saturated
             self._z[grow] += (pos_c[grow] - h[grow]) * dt_s
         self.last = terms

@@ -62,7 +62,9 @@ def test_designed_gains_stabilise_random_digraphs(adj: np.ndarray, w: float) -> 
     ev = ev[np.argsort(-ev.real)]
     assert np.all(np.abs(ev[:2]) < 1e-5)
     assert ev[2].real < 0
-    assert -ev[2].real == pytest.approx(rep.slowest_decay_rate_s, rel=1e-3, abs=1e-6)
+    # (loose: the designed modes are critically damped, so repeated graph eigenvalues make
+    # Jordan blocks whose computed eigenvalues are perturbed like eps^(1/4))
+    assert -ev[2].real == pytest.approx(rep.slowest_decay_rate_s, rel=3e-2, abs=1e-6)
     # the Lyapunov inequality of the proof, mode by mode
     a2 = np.array([[0.0, 1.0], [0.0, 0.0]])
     b2 = np.array([[0.0], [1.0]])
