@@ -13,6 +13,7 @@ a run is a :class:`PreflightReport`.
 from __future__ import annotations
 
 from showctl.preflight.checks import static_checks
+from showctl.preflight.closed_loop import MonteCarloSpec, closed_loop_checks
 from showctl.preflight.live import live_checks
 from showctl.preflight.plan import plan_checks
 from showctl.preflight.report import Finding, PreflightReport, format_table, write_json_atomic
@@ -20,7 +21,9 @@ from showctl.preflight.static import reference_checks
 
 __all__ = [
     "Finding",
+    "MonteCarloSpec",
     "PreflightReport",
+    "closed_loop_checks",
     "format_table",
     "live_checks",
     "plan_checks",

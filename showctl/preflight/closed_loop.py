@@ -1,0 +1,434 @@
+"""The closed loop, simulated: the show flown by its controller on simulated vehicles.
+
+The same loop as ``simulate`` and ``fly`` (:func:`showctl.sim.closed_loop` driving a
+:class:`showctl.control.FormationController`) runs from the show's initial positions on the
+exact double integrators of :class:`showctl.sim.DoubleIntegratorBackend`, at fly's loop period
+(``DT_S``). Measured on the *true* states after every step: the minimum distance between any two
+drones (with the pair and the time), collisions (pairs closer than ``rho_min``), peak horizontal
+and vertical speed, peak commanded acceleration, and the largest closing speed of two drones
+inside the avoidance distance ``d``.
+
+Monte Carlo (``trials``): each trial perturbs the flight through :class:`PerturbedBackend`, a
+Backend wrapper (the simulator itself is untouched): Gaussian position and velocity measurement
+noise, a steady horizontal wind (an acceleration disturbance of random direction) plus
+Ornstein-Uhlenbeck gusts, a setpoint latency of a whole number of loop periods, and initial
+placement errors. Each trial draws from ``numpy.random.default_rng([seed, trial])``, so any trial
+can be replayed alone. The report gives the worst case of each metric and the trial that
+produced it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from showctl.backend import Setpoints
+from showctl.preflight.report import Finding, PreflightReport
+from showctl.show.model import Show
+
+DT_S = 0.05
+"""Loop period of the simulated flight, s (fly's default 20 Hz)."""
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """What one Monte Carlo trial does to the flight (all show frame ENU).
+
+    Attributes
+    ----------
+    pos_noise_m, vel_noise_m_s
+        Standard deviation per axis of the measurement noise on positions (m) and velocities
+        (m/s) that the controller sees.
+    wind_m_s2
+        ``(3,)`` steady disturbance acceleration, m/s^2.
+    gust_m_s2, gust_tau_s
+        Stationary standard deviation (m/s^2) and correlation time (s) of the gusts, per axis,
+        horizontal only.
+    latency_steps
+        Setpoints take effect this many loop periods late.
+    placement_m
+        ``(N, 3)`` error added to the initial positions, m (None: none).
+    """
+
+    pos_noise_m: float = 0.0
+    vel_noise_m_s: float = 0.0
+    wind_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gust_m_s2: float = 0.0
+    gust_tau_s: float = 2.0
+    latency_steps: int = 0
+    placement_m: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class MonteCarloSpec:
+    """Ranges the trials draw from.
+
+    Attributes
+    ----------
+    pos_noise_m, vel_noise_m_s
+        Measurement noise standard deviations (every trial), m and m/s.
+    max_wind_m_s2
+        Steady wind disturbance, uniform in ``[0, max]`` with a uniform horizontal direction.
+    gust_m_s2
+        Gust standard deviation, m/s^2.
+    max_latency_steps
+        Latency uniform in ``0..max`` loop periods.
+    placement_m
+        Standard deviation of the horizontal placement error per axis, m, clipped to the
+        show's slot tolerance (the live checks refuse vehicles farther off their slots).
+    """
+
+    pos_noise_m: float = 0.1
+    vel_noise_m_s: float = 0.05
+    max_wind_m_s2: float = 0.5
+    gust_m_s2: float = 0.2
+    max_latency_steps: int = 3
+    placement_m: float = 0.3
+
+    def draw(self, show: Show, rng: np.random.Generator) -> Perturbation:
+        """One trial's perturbation."""
+        ang = rng.uniform(0.0, 2.0 * np.pi)
+        mag = rng.uniform(0.0, self.max_wind_m_s2)
+        wind = np.array([mag * np.cos(ang), mag * np.sin(ang), 0.0])
+        lat = int(rng.integers(0, self.max_latency_steps + 1))
+        place = np.zeros((show.n, 3))
+        place[:, :2] = rng.normal(0.0, self.placement_m, size=(show.n, 2))
+        norm = np.linalg.norm(place, axis=1, keepdims=True)
+        tol = show.safety.slot_tolerance_m
+        place *= np.minimum(1.0, tol / np.maximum(norm, 1e-12))
+        return Perturbation(self.pos_noise_m, self.vel_noise_m_s, wind, self.gust_m_s2, 2.0,
+                            lat, place)
+
+
+class PerturbedBackend:
+    """A Backend around a plant: noisy, late, windy.
+
+    Parameters
+    ----------
+    plant
+        The true vehicles (``states()``/``send()``), e.g. a ``DoubleIntegratorBackend``.
+    pert
+        The perturbation.
+    rng
+        Random generator (noise and gusts).
+    dt_s
+        Loop period, s.
+    on_step
+        Called after every plant step with the true ``(pos, vel, accel_cmd)``.
+    """
+
+    def __init__(
+        self,
+        plant: Any,
+        pert: Perturbation,
+        rng: np.random.Generator,
+        dt_s: float,
+        on_step: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+    ) -> None:
+        self.plant = plant
+        self.pert = pert
+        self.rng = rng
+        self.dt_s = float(dt_s)
+        self.on_step = on_step
+        pos, _ = plant.states()
+        self._gust = np.zeros_like(pos)
+        self._queue: deque[np.ndarray] = deque()
+
+    def states(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured ``(pos_enu_m, vel_enu_m_s)``: the truth plus noise."""
+        pos, vel = self.plant.states()
+        p = self.pert
+        if p.pos_noise_m > 0:
+            pos = pos + self.rng.normal(0.0, p.pos_noise_m, size=pos.shape)
+        if p.vel_noise_m_s > 0:
+            vel = vel + self.rng.normal(0.0, p.vel_noise_m_s, size=vel.shape)
+        return pos, vel
+
+    def send(self, setpoints: Setpoints) -> None:
+        """Queue the setpoints; apply the one due now plus the wind to the plant."""
+        p = self.pert
+        self._queue.append(np.asarray(setpoints.accel_enu_m_s2, dtype=float))
+        if len(self._queue) > p.latency_steps:
+            cmd = self._queue.popleft()
+        else:
+            cmd = np.zeros_like(self._queue[0])  # nothing has arrived yet: hover
+        dist = np.broadcast_to(p.wind_m_s2, cmd.shape)
+        if p.gust_m_s2 > 0:
+            a = math.exp(-self.dt_s / p.gust_tau_s)
+            noise = self.rng.normal(0.0, p.gust_m_s2 * math.sqrt(1 - a * a), size=cmd.shape)
+            self._gust = a * self._gust + noise
+            self._gust[:, 2] = 0.0
+            dist = dist + self._gust
+        self.plant.send(replace(setpoints, accel_enu_m_s2=cmd + dist))
+        if self.on_step is not None:
+            pos, vel = self.plant.states()
+            self.on_step(pos, vel, cmd)
+
+
+@dataclass
+class FlightStats:
+    """Worst cases of one simulated flight (show frame, SI units; drones 0-based)."""
+
+    min_distance_m: float = math.inf
+    min_distance_t_s: float = math.nan
+    min_distance_pair: tuple[int, int] = (-1, -1)
+    collisions: dict[tuple[int, int], tuple[float, float]] = field(default_factory=dict)
+    max_horizontal_speed_m_s: float = 0.0
+    max_horizontal_speed_at: tuple[float, int] = (math.nan, -1)
+    max_vertical_speed_m_s: float = 0.0
+    max_vertical_speed_at: tuple[float, int] = (math.nan, -1)
+    max_accel_m_s2: float = 0.0
+    max_accel_at: tuple[float, int] = (math.nan, -1)
+    max_closing_speed_m_s: float = 0.0
+    max_closing_at: tuple[float, int, int] = (math.nan, -1, -1)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly figures (drones 1-based)."""
+        return {
+            "min_distance_m": self.min_distance_m,
+            "min_distance_t_s": self.min_distance_t_s,
+            "min_distance_drones": [self.min_distance_pair[0] + 1, self.min_distance_pair[1] + 1],
+            "collisions": len(self.collisions),
+            "max_horizontal_speed_m_s": self.max_horizontal_speed_m_s,
+            "max_vertical_speed_m_s": self.max_vertical_speed_m_s,
+            "max_accel_m_s2": self.max_accel_m_s2,
+            "max_closing_speed_m_s": self.max_closing_speed_m_s,
+        }
+
+
+class _Tracker:
+    def __init__(self, n: int, rho_min: float, d: float, dt_s: float) -> None:
+        self.n, self.rho_min, self.d, self.dt = n, rho_min, d, dt_s
+        self.k = 0
+        self.s = FlightStats()
+
+    def __call__(self, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> None:
+        self.k += 1
+        t = self.k * self.dt
+        s = self.s
+        vh = np.hypot(vel[:, 0], vel[:, 1])
+        i = int(np.argmax(vh))
+        if vh[i] > s.max_horizontal_speed_m_s:
+            s.max_horizontal_speed_m_s, s.max_horizontal_speed_at = float(vh[i]), (t, i)
+        vz = np.abs(vel[:, 2])
+        i = int(np.argmax(vz))
+        if vz[i] > s.max_vertical_speed_m_s:
+            s.max_vertical_speed_m_s, s.max_vertical_speed_at = float(vz[i]), (t, i)
+        an = np.linalg.norm(acc, axis=1)
+        i = int(np.argmax(an))
+        if an[i] > s.max_accel_m_s2:
+            s.max_accel_m_s2, s.max_accel_at = float(an[i]), (t - self.dt, i)
+        if self.n < 2:
+            return
+        tree = cKDTree(pos)
+        dd, nn = tree.query(pos, k=2)
+        i = int(np.argmin(dd[:, 1]))
+        if dd[i, 1] < s.min_distance_m:
+            a, b = sorted((i, int(nn[i, 1])))
+            s.min_distance_m, s.min_distance_t_s, s.min_distance_pair = float(dd[i, 1]), t, (a, b)
+        if dd[i, 1] > self.d:
+            return
+        pr = tree.query_pairs(self.d, output_type="ndarray")
+        if not len(pr):
+            return
+        r = pos[pr[:, 0]] - pos[pr[:, 1]]
+        rd = vel[pr[:, 0]] - vel[pr[:, 1]]
+        dist = np.linalg.norm(r, axis=1)
+        vc = -np.sum(r * rd, axis=1) / np.maximum(dist, 1e-12)
+        j = int(np.argmax(vc))
+        if vc[j] > s.max_closing_speed_m_s:
+            s.max_closing_speed_m_s = float(vc[j])
+            s.max_closing_at = (t, int(pr[j, 0]), int(pr[j, 1]))
+        for c in np.flatnonzero(dist < self.rho_min):
+            key = (int(pr[c, 0]), int(pr[c, 1]))
+            old = s.collisions.get(key)
+            if old is None or dist[c] < old[1]:
+                s.collisions[key] = (old[0] if old else t, float(dist[c]))
+
+
+def fly_simulated(
+    show: Show,
+    pert: Perturbation | None = None,
+    rng: np.random.Generator | None = None,
+    *,
+    dt_s: float = DT_S,
+    duration_s: float | None = None,
+) -> FlightStats:
+    """Simulate the show's closed loop (perturbed or not) and return its worst cases.
+
+    Raises
+    ------
+    showctl.errors.GainError
+        When the gains do not stabilise the show's graph.
+    """
+    from showctl.control import FormationController
+    from showctl.sim import DoubleIntegratorBackend, closed_loop
+
+    pert = pert or Perturbation()
+    rng = rng or np.random.default_rng(0)
+    ctrl = FormationController.from_show(show, dt_s=dt_s)
+    start = np.asarray(show.initial_enu_m, dtype=float)
+    if pert.placement_m is not None:
+        start = start + pert.placement_m
+    av = show.controller.avoidance
+    tracker = _Tracker(show.n, av.rho_min, av.d, dt_s)
+    plant = DoubleIntegratorBackend(start, dt_s=dt_s)
+    backend = PerturbedBackend(plant, pert, rng, dt_s, on_step=tracker)
+    dur = float(show.duration_s if duration_s is None else duration_s)
+    steps = max(1, int(round(dur / dt_s)))
+    closed_loop(ctrl, backend, t0_s=0.0, dt_s=dt_s, steps=steps)
+    return tracker.s
+
+
+def _findings(show: Show, st: FlightStats, prefix: str, where: str) -> list[Finding]:
+    s, lim, av = show.safety, show.limits, show.controller.avoidance
+    out: list[Finding] = []
+    for (i, j), (t, dmin) in sorted(st.collisions.items(), key=lambda kv: kv[1][0]):
+        out.append(
+            Finding(f"{prefix}_collision", (i + 1, j + 1), t, dmin, av.rho_min,
+                    f"{where}: drones {i + 1} and {j + 1} collide (closer than rho_min "
+                    f"{av.rho_min:g} m, {dmin:.3g} m) at t = {t:.2f} s", "m")
+        )
+    if st.min_distance_m < s.min_distance_m - 1e-3:
+        i, j = st.min_distance_pair
+        out.append(
+            Finding(f"{prefix}_min_distance", (i + 1, j + 1), st.min_distance_t_s,
+                    st.min_distance_m, s.min_distance_m,
+                    f"{where}: drones {i + 1} and {j + 1} come within {st.min_distance_m:.3g} m "
+                    f"at t = {st.min_distance_t_s:.2f} s (minimum {s.min_distance_m:g} m)", "m")
+        )
+    lh = min(s.max_horizontal_speed_m_s, lim.max_horizontal_speed_m_s, lim.max_speed_m_s)
+    lv = min(s.max_vertical_speed_m_s, lim.max_vertical_speed_m_s, lim.max_speed_m_s)
+    la = min(s.max_accel_m_s2, lim.max_accel_m_s2)
+    for val, at, limit, what in (
+        (st.max_horizontal_speed_m_s, st.max_horizontal_speed_at, lh, "horizontal speed"),
+        (st.max_vertical_speed_m_s, st.max_vertical_speed_at, lv, "vertical speed"),
+    ):
+        if val > limit + 1e-3:
+            out.append(
+                Finding(f"{prefix}_speed", (at[1] + 1,), at[0], val, limit,
+                        f"{where}: drone {at[1] + 1} {what} {val:.3g} m/s at t = {at[0]:.2f} s "
+                        f"(limit {limit:g} m/s)", "m/s")
+            )
+    if st.max_accel_m_s2 > la + 1e-3:
+        t, i = st.max_accel_at
+        out.append(
+            Finding(f"{prefix}_accel", (i + 1,), t, st.max_accel_m_s2, la,
+                    f"{where}: drone {i + 1} commanded {st.max_accel_m_s2:.3g} m/s^2 at "
+                    f"t = {t:.2f} s (limit {la:g} m/s^2)", "m/s^2")
+        )
+    if av.enabled:
+        room = av.d - av.rho_min
+        vmax = math.sqrt(4.0 * lim.max_accel_m_s2 * max(room, 0.0))
+        if st.max_closing_speed_m_s > vmax + 1e-3:
+            t, i, j = st.max_closing_at
+            out.append(
+                Finding(f"{prefix}_closing_speed", (i + 1, j + 1), t, st.max_closing_speed_m_s,
+                        vmax,
+                        f"{where}: drones {i + 1} and {j + 1} close at "
+                        f"{st.max_closing_speed_m_s:.3g} m/s inside d = {av.d:g} m at "
+                        f"t = {t:.2f} s; d - rho_min = {room:g} m allows {vmax:.3g} m/s", "m/s")
+            )
+    return out
+
+
+def closed_loop_checks(
+    show: Show,
+    *,
+    trials: int = 0,
+    seed: int = 0,
+    spec: MonteCarloSpec | None = None,
+    dt_s: float = DT_S,
+    progress: Callable[[int, int], None] | None = None,
+) -> PreflightReport:
+    """The nominal simulated flight, and ``trials`` perturbed ones.
+
+    Parameters
+    ----------
+    show
+        The loaded show.
+    trials
+        Monte Carlo trials (0: the nominal flight only).
+    seed
+        Seed of the trials: trial ``k`` uses ``numpy.random.default_rng([seed, k])``.
+    spec
+        What the trials perturb (default :class:`MonteCarloSpec`).
+    dt_s
+        Loop period, s.
+    progress
+        Called as ``progress(done, trials)`` after each trial.
+
+    Returns
+    -------
+    PreflightReport
+        Checks ``sim_*`` (nominal) and ``mc_*`` (worst over the trials, naming the trial);
+        figures ``sim`` and ``monte_carlo`` (worst of each metric with its trial).
+    """
+    from showctl.errors import GainError
+
+    rep = PreflightReport(show=show.path)
+    names = ["collision", "min_distance", "speed", "accel", "closing_speed"]
+    rep.checks += [f"sim_{c}" for c in names]
+    w0 = time.perf_counter()
+    try:
+        nominal = fly_simulated(show, dt_s=dt_s)
+    except GainError as exc:
+        rep.findings.append(Finding("sim_collision", (), None, None, None,
+                                    f"the closed loop cannot be simulated: {exc}"))
+        return rep
+    rep.findings += _findings(show, nominal, "sim", "simulated flight")
+    rep.figures["sim"] = nominal.as_dict() | {"dt_s": dt_s, "wall_s": time.perf_counter() - w0}
+    if trials <= 0:
+        return rep
+    spec = spec or MonteCarloSpec()
+    rep.checks += [f"mc_{c}" for c in names]
+    worst: dict[str, tuple[float, int]] = {}
+    stats: list[FlightStats] = []
+    for k in range(trials):
+        rng = np.random.default_rng([seed, k])
+        pert = spec.draw(show, rng)
+        st = fly_simulated(show, pert, rng, dt_s=dt_s)
+        stats.append(st)
+        for key, val, better in (
+            ("min_distance_m", st.min_distance_m, lambda a, b: a < b),
+            ("collisions", float(len(st.collisions)), lambda a, b: a > b),
+            ("max_horizontal_speed_m_s", st.max_horizontal_speed_m_s, lambda a, b: a > b),
+            ("max_vertical_speed_m_s", st.max_vertical_speed_m_s, lambda a, b: a > b),
+            ("max_accel_m_s2", st.max_accel_m_s2, lambda a, b: a > b),
+            ("max_closing_speed_m_s", st.max_closing_speed_m_s, lambda a, b: a > b),
+        ):
+            if key not in worst or better(val, worst[key][0]):
+                worst[key] = (val, k)
+        if progress is not None:
+            progress(k + 1, trials)
+    seen: set[str] = set()
+    for k in sorted({tr for _, tr in worst.values()}):
+        for f in _findings(show, stats[k], "mc", f"Monte Carlo trial {k} (seed {seed})"):
+            # keep each check's worst trial only
+            key_of = {"mc_collision": "collisions", "mc_min_distance": "min_distance_m",
+                      "mc_accel": "max_accel_m_s2", "mc_closing_speed": "max_closing_speed_m_s"}
+            key: str | None = key_of.get(f.check)
+            if f.check == "mc_speed":
+                key = ("max_vertical_speed_m_s" if "vertical" in f.message
+                       else "max_horizontal_speed_m_s")
+            if key is not None and worst[key][1] != k:
+                continue
+            tag = f"{f.check}/{f.drones}/{key}"
+            if tag not in seen:
+                seen.add(tag)
+                rep.findings.append(f)
+    rep.figures["monte_carlo"] = {
+        "trials": trials,
+        "seed": seed,
+        "spec": {k: getattr(spec, k) for k in spec.__dataclass_fields__},
+        "worst": {key: {"value": val, "trial": tr} for key, (val, tr) in worst.items()},
+        "wall_s": time.perf_counter() - w0,
+    }
+    return rep
