@@ -1,5 +1,190 @@
-"""Commands of showctl's CLI (registered on the shared app)."""
+"""``showctl preflight``: prove a show safe before anyone arms.
+
+Static checks of the plan and of the reference trajectories (guaranteed between samples), the
+simulated closed loop (and ``--trials`` Monte Carlo flights), and with ``--udp``/``--tcp`` the live
+vehicles. Exit 0 only if every check passes, 1 with findings, 2 on bad input.
+"""
 
 from __future__ import annotations
 
-from showctl.cli._app import app, guarded  # noqa: F401
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from showctl.cli._app import app, guarded
+from showctl.errors import LinkError, UsageError
+
+
+def gather_statuses(
+    show: Any,
+    *,
+    udp: Sequence[str] = (),
+    tcp: Sequence[str] = (),
+    flavor: str = "auto",
+    signing_key: str | None = None,
+    timeout_s: float = 10.0,
+    listen_s: float = 3.0,
+    echo: Any = None,
+) -> tuple[list[Any], np.ndarray]:
+    """Listen to the vehicles of ``--udp``/``--tcp`` and return ``(statuses, assignment)``.
+
+    Uses the fly code (:func:`showctl.fly.open_fleet`, :class:`showctl.fly.Flight`'s discovery
+    and telemetry requests), but never arms or commands a flight: a vehicle that is not heard
+    becomes a ``vehicle_missing`` finding instead of an error. Drones with a fixed sysid take that
+    vehicle; the others the nearest free vehicle by optimal assignment on the start slots.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    from showctl.fly import Flight, FlyConfig, open_fleet
+
+    say = echo or (lambda s: None)
+    fleet = open_fleet(udp=udp, tcp=tcp, signing_key=signing_key, flavor=flavor)
+    try:
+        cfg = FlyConfig(yes=True, discover_timeout_s=timeout_s, echo=say)
+        flight = Flight(show, fleet, cfg)
+        try:
+            heard = flight.discover()
+        except LinkError as exc:
+            say(f"warning: {exc}")
+            heard = sorted(k for k, v in fleet.vehicles.items() if math.isfinite(v.heartbeat_t_s))
+        if heard:
+            flight.request_telemetry(heard)
+        end = fleet.clock() + listen_s
+        origin = show.origin
+        while fleet.clock() < end:
+            fleet.poll(0.05)
+            if origin is not None:
+                fleet.update_offsets(origin)
+        if origin is None and heard and all(fleet.geodetic(k) is not None for k in heard):
+            origin = flight._origin_from_vehicles(heard)
+            fleet.update_offsets(origin)
+        statuses = [fleet.status(k, origin) for k in heard]
+    finally:
+        fleet.close()
+    asg = np.full(show.n, -1, dtype=np.int64)
+    index = {k: i for i, k in enumerate(heard)}
+    taken: set[int] = set()
+    for i, d in enumerate(show.drones):
+        if d.sysid is not None and (d.network, d.sysid) in index:
+            asg[i] = index[(d.network, d.sysid)]
+            taken.add(int(asg[i]))
+    free_slots = [i for i, d in enumerate(show.drones) if d.sysid is None]
+    free_veh = [k for k in range(len(statuses)) if k not in taken]
+    if free_slots and free_veh:
+        slots = np.asarray(show.initial_enu_m, dtype=float)[free_slots, :2]
+        pos = np.full((len(free_veh), 2), 1e9)  # a vehicle without a position goes last
+        for r, k in enumerate(free_veh):
+            p = statuses[k].pos_show_m
+            if p is not None:
+                pos[r] = np.asarray(p, dtype=float)[:2]
+        cost = np.linalg.norm(pos[:, None, :] - slots[None, :, :], axis=2)
+        rows, cols = linear_sum_assignment(cost)
+        for r, c in zip(rows, cols, strict=True):
+            asg[free_slots[c]] = free_veh[r]
+    return statuses, asg
+
+
+@app.command("preflight")
+@guarded
+def preflight_cmd(
+    show_path: Annotated[Path, typer.Argument(metavar="SHOW", help="Show file (YAML).")],
+    json_out: Annotated[
+        Path | None, typer.Option("--json", metavar="OUT", help="Write the report as JSON.")
+    ] = None,
+    trials: Annotated[
+        int, typer.Option("--trials", metavar="N", min=0,
+                          help="Monte Carlo flights (noise, wind, latency, placement).")
+    ] = 0,
+    seed: Annotated[int, typer.Option("--seed", metavar="S", help="Seed of the trials.")] = 0,
+    dt: Annotated[
+        float, typer.Option("--dt", metavar="S", min=1e-3,
+                            help="Sampling step of the reference checks, s (exact anyway).")
+    ] = 0.25,
+    no_sim: Annotated[
+        bool, typer.Option("--no-sim", help="Skip the simulated closed loop.")
+    ] = False,
+    udp: Annotated[
+        list[str] | None,
+        typer.Option("--udp", metavar="SPEC",
+                     help="Live checks: UDP ports (14540-14549) or HOST:PORT, as for fly."),
+    ] = None,
+    tcp: Annotated[
+        list[str] | None,
+        typer.Option("--tcp", metavar="HOST:PORT[,...]", help="Live checks: TCP (ArduPilot)."),
+    ] = None,
+    flavor: Annotated[
+        str, typer.Option("--flavor", help="Required autopilot: auto, px4, ardupilot.")
+    ] = "auto",
+    signing_key: Annotated[
+        str | None, typer.Option("--signing-key", metavar="HEX", help="MAVLink 2 signing key.")
+    ] = None,
+    timeout: Annotated[
+        float, typer.Option("--timeout", metavar="S", min=0.1,
+                            help="Live checks: how long to wait for the vehicles, s.")
+    ] = 10.0,
+) -> None:
+    """Check a show (and optionally its vehicles) before arming; exit 1 on any finding."""
+    report = run_preflight(
+        show_path, trials=trials, seed=seed, dt_s=dt, sim=not no_sim, udp=udp or [],
+        tcp=tcp or [], flavor=flavor, signing_key=signing_key, timeout_s=timeout,
+        echo=lambda s: typer.echo(s, err=True),
+    )
+    from showctl.preflight import format_table, write_json_atomic
+
+    if json_out is not None:
+        write_json_atomic(json_out, report.as_dict())
+    figs = report.figures
+    md = figs.get("min_distance_m")
+    summary = f"{show_path}: {len(report.checks)} checks"
+    if md is not None:
+        summary += f"; reference min distance {md:.3g} m"
+    sim = figs.get("sim")
+    if isinstance(sim, dict) and sim.get("min_distance_m") is not None:
+        summary += f"; simulated min distance {sim['min_distance_m']:.3g} m"
+    typer.echo(summary)
+    if report.passed:
+        typer.echo("PASS: every check passed")
+        return
+    typer.echo(format_table(report.findings))
+    typer.echo(f"FAIL: {len(report.findings)} findings in {', '.join(report.failed_checks())}")
+    raise typer.Exit(1)
+
+
+def run_preflight(
+    show_path: Path,
+    *,
+    trials: int = 0,
+    seed: int = 0,
+    dt_s: float = 0.25,
+    sim: bool = True,
+    udp: Sequence[str] = (),
+    tcp: Sequence[str] = (),
+    flavor: str = "auto",
+    signing_key: str | None = None,
+    timeout_s: float = 10.0,
+    echo: Any = None,
+) -> Any:
+    """Everything ``showctl preflight`` does, returning the :class:`PreflightReport`."""
+    from showctl.preflight import closed_loop_checks, live_checks, static_checks
+    from showctl.preflight.live import LIVE_CHECKS
+    from showctl.show import load_show
+
+    if flavor not in ("auto", "px4", "ardupilot"):
+        raise UsageError(f"--flavor: expected auto, px4 or ardupilot, got {flavor!r}")
+    show = load_show(show_path)
+    report = static_checks(show, dt_s=dt_s)
+    if sim or trials:
+        report.extend(closed_loop_checks(show, trials=trials, seed=seed))
+    if udp or tcp:
+        statuses, asg = gather_statuses(
+            show, udp=udp, tcp=tcp, flavor=flavor, signing_key=signing_key,
+            timeout_s=timeout_s, echo=echo,
+        )
+        report.checks += [c for c in LIVE_CHECKS if c not in report.checks]
+        report.findings += live_checks(show, statuses, asg, flavor=flavor)
+        report.figures["vehicles_heard"] = len(statuses)
+    return report

@@ -414,13 +414,13 @@ def closed_loop_checks(
             # keep each check's worst trial only
             key_of = {"mc_collision": "collisions", "mc_min_distance": "min_distance_m",
                       "mc_accel": "max_accel_m_s2", "mc_closing_speed": "max_closing_speed_m_s"}
-            key: str | None = key_of.get(f.check)
+            wkey: str | None = key_of.get(f.check)
             if f.check == "mc_speed":
-                key = ("max_vertical_speed_m_s" if "vertical" in f.message
-                       else "max_horizontal_speed_m_s")
-            if key is not None and worst[key][1] != k:
+                wkey = ("max_vertical_speed_m_s" if "vertical" in f.message
+                        else "max_horizontal_speed_m_s")
+            if wkey is not None and worst[wkey][1] != k:
                 continue
-            tag = f"{f.check}/{f.drones}/{key}"
+            tag = f"{f.check}/{f.drones}/{wkey}"
             if tag not in seen:
                 seen.add(tag)
                 rep.findings.append(f)
