@@ -170,8 +170,9 @@ class SimResult:
         ``(T, N, 3)`` reference offsets, m.
     avoid
         ``(T, N, 3)`` avoidance term (repulsion + tangential, before saturation), m/s^2.
-    step_t_s, step_min_distance_m, formation_t_s, formation_error_m, mean_u_m_s2
-        Per-step series (every step; formation error every ``formation_every`` steps).
+    step_t_s, step_min_distance_m, formation_t_s, formation_error_m, mean_u_m_s2, max_u_m_s2
+        Per-step series (every step; formation error every ``formation_every`` steps; the
+        control series have one entry less than ``step_t_s``: none at the final state).
     metrics
         DESIGN.md metrics dict (plus ``steps``, ``dt_s``, ``wall_s``).
     gain_report
@@ -193,6 +194,7 @@ class SimResult:
     formation_t_s: np.ndarray
     formation_error_m: np.ndarray
     mean_u_m_s2: np.ndarray
+    max_u_m_s2: np.ndarray
     metrics: dict[str, Any]
     gain_report: GainReport | None
     dt_s: float
@@ -325,6 +327,7 @@ def simulate(
         formation_t_s=np.asarray(mon.formation_t_s),
         formation_error_m=np.asarray(mon.formation_error_m),
         mean_u_m_s2=np.asarray(mon.mean_u_m_s2),
+        max_u_m_s2=np.asarray(mon.max_u_m_s2),
         metrics=metrics,
         gain_report=ctrl.gain_report if isinstance(ctrl.gain_report, GainReport) else None,
         dt_s=dt_s,

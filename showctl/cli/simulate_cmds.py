@@ -1,5 +1,554 @@
-"""Commands of showctl's CLI (registered on the shared app)."""
+"""`showctl simulate`, `showctl gains`, `showctl sweep`: thin commands over keyword-only functions.
+
+Outputs (``--json``, ``--plot``, ``--trajectory``) are written atomically: to a temporary file in
+the same folder, renamed into place only when complete, so an error never leaves half a file.
+For the seed paper's scenario (its Tables 1 and 2, recognised by content) the paper's figure is
+printed beside each measured one.
+"""
 
 from __future__ import annotations
 
-from showctl.cli._app import app, guarded  # noqa: F401
+import copy
+import io
+import itertools
+import json
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Annotated, Any
+
+import numpy as np
+import typer
+import yaml
+
+from showctl.cli._app import app, guarded
+from showctl.errors import UsageError
+
+# ---------------------------------------------------------------------------------------------
+# The seed paper's scenario and numbers (Tables 1-5)
+
+PAPER_EDGES0 = [[0, 2], [1, 0], [2, 1]]
+PAPER_INITIAL = [[0.0, 0.0], [5.0, 0.0], [2.5, 4.33]]
+PAPER_OFFSETS = [[0.0, 0.0], [10.0, 0.0], [5.0, 8.66]]
+
+PAPER_TABLE3 = {
+    False: {"final_formation_error_m": 0.02, "min_inter_drone_distance_m": 0.75,
+            "time_to_formation_s": 7.5, "mean_control_effort": 2.3},
+    True: {"final_formation_error_m": 0.05, "min_inter_drone_distance_m": 1.25,
+           "time_to_formation_s": 9.8, "mean_control_effort": 3.1},
+}
+PAPER_TABLE4 = {"max_tracking_error_m": 0.12, "peak_avoidance_accel_m_s2": 5.6,
+                "formation_coherence": 0.95}
+PAPER_TABLE5 = {
+    5.0: {"min_inter_drone_distance_m": 1.1, "final_formation_error_m": 0.07,
+          "mean_control_effort": 2.8},
+    10.0: {"min_inter_drone_distance_m": 1.25, "final_formation_error_m": 0.05,
+           "mean_control_effort": 3.1},
+    20.0: {"min_inter_drone_distance_m": 1.5, "final_formation_error_m": 0.08,
+           "mean_control_effort": 3.9},
+}
+
+METRIC_LABELS = [
+    ("final_formation_error_m", "final formation error (m)"),
+    ("min_inter_drone_distance_m", "min inter-drone distance (m)"),
+    ("time_to_formation_s", "time to formation (s)"),
+    ("mean_control_effort", "mean control effort |u| (m/s^2)"),
+    ("max_tracking_error_m", "max tracking error (m)"),
+    ("peak_avoidance_accel_m_s2", "peak avoidance accel (m/s^2)"),
+    ("formation_coherence", "formation coherence (0..1)"),
+    ("collisions", "collisions (pairs < rho_min)"),
+]
+
+
+def paper_scenario(show: Any) -> str | None:
+    """``"triangle"`` / ``"sinusoid"`` when the show is the seed paper's scenario, else None.
+
+    Recognised by content: 3 drones, Table 1's edges, Table 2's initial positions and offsets
+    (one keyframe); ``"sinusoid"`` when sinusoidal motions are added (Table 4).
+    """
+    try:
+        if show.n != 3 or len(show.keyframes) != 1:
+            return None
+        edges = sorted(np.asarray(show.edges0).tolist())
+        if edges != sorted(PAPER_EDGES0):
+            return None
+        if not np.allclose(show.initial_enu_m[:, :2], PAPER_INITIAL):
+            return None
+        if not np.allclose(show.keyframes[0].offsets_enu_m[:, :2], PAPER_OFFSETS):
+            return None
+        if not np.allclose(show.initial_enu_m[:, 2], show.initial_enu_m[0, 2]):
+            return None
+    except (AttributeError, IndexError, ValueError):
+        return None
+    return "sinusoid" if getattr(show.reference, "motions", ()) else "triangle"
+
+
+def paper_figures(show: Any, avoidance: bool) -> tuple[str, dict[str, float]] | None:
+    """The paper's column that corresponds to this run, as ``(caption, {metric: value})``."""
+    kind = paper_scenario(show)
+    if kind == "triangle":
+        cap = "paper Table 3, " + ("with avoidance" if avoidance else "consensus only")
+        return cap, PAPER_TABLE3[avoidance]
+    if kind == "sinusoid":
+        return "paper Table 4", PAPER_TABLE4
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
+# Atomic output
+
+@contextmanager
+def atomic_output(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path``; rename it to ``path`` only on success."""
+    path = Path(path)
+    if not path.parent.exists():
+        raise UsageError(f"{path}: folder {path.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        f = float(x)
+        return f if math.isfinite(f) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, complex):
+        return [x.real, x.imag]
+    return x
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write ``data`` as JSON atomically (non-finite floats become null)."""
+    with atomic_output(path) as fh:
+        json.dump(_jsonable(data), fh, indent=2)
+        fh.write("\n")
+
+
+def write_trajectory(path: Path, result: Any) -> None:
+    """Write the recorded time series: ``.npz`` (arrays) or ``.csv`` (one row per drone and time).
+
+    Both hold ``t_s``, positions, velocities, commanded accelerations, reference offsets and the
+    avoidance term (show frame ENU, SI units); the npz also the per-step series.
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix == ".npz":
+        buf = io.BytesIO()
+        np.savez_compressed(
+            buf, t_s=result.t_s, pos_enu_m=result.pos, vel_enu_m_s=result.vel,
+            accel_enu_m_s2=result.accel, h_enu_m=result.h, avoid_accel_m_s2=result.avoid,
+            step_t_s=result.step_t_s, step_min_distance_m=result.step_min_distance_m,
+            formation_t_s=result.formation_t_s, formation_error_m=result.formation_error_m,
+            step_mean_u_m_s2=result.mean_u_m_s2, step_max_u_m_s2=result.max_u_m_s2,
+        )
+        with atomic_output(path, "wb") as fh:
+            fh.write(buf.getvalue())
+    elif suffix == ".csv":
+        t, n = result.pos.shape[0], result.pos.shape[1]
+        cols = [
+            np.repeat(result.t_s, n)[:, None],
+            np.tile(np.arange(1, n + 1), t)[:, None],
+            result.pos.reshape(-1, 3), result.vel.reshape(-1, 3), result.accel.reshape(-1, 3),
+            result.h.reshape(-1, 3),
+        ]
+        table = np.hstack(cols)
+        header = ("t_s,drone,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,ax_m_s2,ay_m_s2,az_m_s2,"
+                  "hx_m,hy_m,hz_m")
+        fmt = ["%.4f", "%d"] + ["%.6g"] * 12
+        with atomic_output(path, "w") as fh:
+            np.savetxt(fh, table, delimiter=",", header=header, comments="", fmt=fmt)
+    else:
+        raise UsageError(f"--trajectory {path}: expected a .npz or .csv file name")
+
+
+# ---------------------------------------------------------------------------------------------
+# Formatting
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "never" if v is None else str(v)
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if v == 0:
+            return "0"
+        a = abs(v)
+        return f"{v:.3g}" if (a < 1e-2 or a >= 1e4) else f"{v:.3f}"
+    return str(v)
+
+
+def metrics_table(metrics: dict[str, Any], paper: tuple[str, dict[str, float]] | None) -> str:
+    """The metrics as an aligned text table, with the paper's column when given."""
+    head = ["metric", "measured"] + ([paper[0]] if paper else [])
+    rows = [head]
+    for key, label in METRIC_LABELS:
+        row = [label, _fmt(metrics.get(key))]
+        if paper:
+            pv = paper[1].get(key)
+            row.append("-" if pv is None else _fmt(float(pv)))
+        rows.append(row)
+    return _align(rows)
+
+
+def _align(rows: list[list[str]]) -> str:
+    widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
+    lines = []
+    for k, r in enumerate(rows):
+        lines.append("  ".join(s.ljust(w) if c == 0 else s.rjust(w)
+                               for c, (s, w) in enumerate(zip(r, widths, strict=True))).rstrip())
+        if k == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _estimate_s(n: int, steps: int) -> float:
+    """Rough wall-time estimate of a simulation (for deciding on a progress bar)."""
+    return steps * (4e-4 + 1.2e-6 * n)
+
+
+@contextmanager
+def _progress(label: str, n: int, steps: int, enabled: bool
+              ) -> Iterator[Callable[[int, int], None] | None]:
+    if not enabled or _estimate_s(n, steps) < 2.0:
+        yield None
+        return
+    with typer.progressbar(length=steps, label=label, file=sys.stderr) as bar:
+        done = 0
+
+        def update(k: int, total: int) -> None:
+            nonlocal done
+            bar.update(k - done)
+            done = k
+
+        yield update
+
+
+# ---------------------------------------------------------------------------------------------
+# Functions the commands delegate to
+
+def run_simulate(
+    *,
+    show_path: Path,
+    dt_s: float = 0.02,
+    avoidance: bool | None = None,
+    anchoring: bool | None = None,
+    duration_s: float | None = None,
+    json_out: Path | None = None,
+    plot_out: Path | None = None,
+    trajectory_out: Path | None = None,
+    progress: bool = True,
+) -> tuple[str, dict[str, Any]]:
+    """Simulate a show; write the requested outputs; return ``(table text, json document)``."""
+    from showctl.show import load_show
+    from showctl.sim import simulate
+
+    if not dt_s > 0:
+        raise UsageError(f"--dt: expected a positive step in seconds, got {dt_s}")
+    if trajectory_out is not None and Path(trajectory_out).suffix.lower() not in (".npz", ".csv"):
+        raise UsageError(f"--trajectory {trajectory_out}: expected a .npz or .csv file name")
+    show = load_show(show_path)
+    dur = float(show.duration_s if duration_s is None else duration_s)
+    steps = max(1, int(round(dur / dt_s)))
+    with _progress("simulating", show.n, steps, progress) as cb:
+        result = simulate(show, dt_s=dt_s, avoidance=avoidance, anchoring=anchoring,
+                          duration_s=duration_s, progress=cb)
+    m = result.metrics
+    paper = paper_figures(show, result.avoidance)
+    gr = result.gain_report
+    head = (
+        f"{show.name}: {show.n} drones, {m['duration_s']:g} s at dt {dt_s:g} s "
+        f"({m['steps']} steps, {m['wall_s']:.2f} s wall); avoidance "
+        f"{'on' if result.avoidance else 'off'}, "
+        f"{'anchored' if result.anchoring else 'consensus only (no anchoring)'}"
+    )
+    if gr is not None:
+        head += (f"\ngains k1 = {gr.k1:.4g}, k2 = {gr.k2:.4g}"
+                 + (f", k3 = {gr.k3:.4g}" if gr.k3 is not None else "")
+                 + f" ({gr.source}); alpha = {gr.alpha:.4g}; predicted settling "
+                 f"{gr.settling_time_s:.3g} s")
+    text = head + "\n" + metrics_table(m, paper)
+    text += (f"\n(formation tolerance {m['formation_tolerance_m']:g} m; min distance exact "
+             f"within each step to {m['min_distance_chord_error_bound_m']:.2g} m)")
+    if m["collisions"]:
+        first = m["collision_pairs"][:5]
+        text += "\ncollisions: " + ", ".join(
+            f"{c['i']}-{c['j']} at {c['t_s']:.2f} s ({c['min_distance_m']:.2f} m)" for c in first
+        ) + (" ..." if m["collisions"] > 5 else "")
+    doc: dict[str, Any] = dict(m)
+    doc["show"] = {"name": show.name, "path": str(show_path)}
+    doc["gains"] = gr.as_dict() if gr is not None else None
+    doc["params"] = result.params
+    if paper is not None:
+        doc["paper"] = {"caption": paper[0], **paper[1]}
+    if json_out is not None:
+        write_json(Path(json_out), doc)
+    if trajectory_out is not None:
+        write_trajectory(Path(trajectory_out), result)
+    if plot_out is not None:
+        from showctl.plot import plot_simulation
+
+        plot_simulation(result, Path(plot_out), title=head.splitlines()[0])
+    return text, doc
+
+
+def run_gains(
+    *,
+    show_path: Path,
+    dt_s: float | None = 0.02,
+    anchoring: bool | None = None,
+    json_out: Path | None = None,
+) -> tuple[str, dict[str, Any], bool]:
+    """Design/verify the show's gains; return ``(text, json document, stable)``."""
+    from showctl.control.adapter import gain_report_for_show, refusal, spectrum_for_show
+    from showctl.control.gains import paper_lmi_check
+    from showctl.show import load_show
+
+    show = load_show(show_path)
+    spec = spectrum_for_show(show, anchoring)
+    rep = gain_report_for_show(show, anchoring, dt_s=dt_s)
+    pinned = spec.pinned
+    lines = [
+        f"{show.name}: {show.n} drones, graph {show.graph.kind}"
+        + (" (anchored: spectrum of L + diag(pin))" if pinned else " (consensus: spectrum of L)"),
+        f"alpha = {spec.alpha:.6g}   |lambda|max = {spec.lambda_max_abs:.6g}   "
+        f"spectrum: {spec.method}",
+        f"gains ({rep.source}): k1 = {rep.k1:.6g}, k2 = {rep.k2:.6g}"
+        + (f", k3 = {rep.k3:.6g}" if rep.k3 is not None else ""),
+    ]
+    if rep.condition:
+        lines.append(f"design condition: {rep.condition}")
+    lines.append(f"verification: {rep.method}, {rep.modes_checked} graph eigenvalue(s)")
+    if rep.yu_ratio is not None and rep.yu_bound is not None:
+        lines.append(f"Yu-Chen-Cao: k2^2/k1 = {rep.yu_ratio:.6g} vs required > "
+                     f"{rep.yu_bound:.6g}")
+    lines.append(
+        f"slowest closed-loop eigenvalue s = {rep.slowest_mode.real:.6g}"
+        f"{rep.slowest_mode.imag:+.6g}j 1/s (for lambda = {rep.slowest_lambda.real:.4g}"
+        f"{rep.slowest_lambda.imag:+.4g}j)"
+    )
+    lines.append(f"slowest decay rate {rep.slowest_decay_rate_s:.6g} 1/s -> predicted settling "
+                 f"(2 %) {rep.settling_time_s:.4g} s")
+    if rep.discrete_dt_s is not None and rep.discrete_spectral_radius is not None:
+        lines.append(f"sampled at dt = {rep.discrete_dt_s:g} s: spectral radius "
+                     f"{rep.discrete_spectral_radius:.6g} (< 1 required)")
+    doc: dict[str, Any] = {"show": str(show_path), "spectrum_method": spec.method,
+                           "pinned": pinned, **rep.as_dict()}
+    if rep.k3 is None and rep.k1 > 0 and rep.k2 > 0 and spec.alpha > 0:
+        chk = paper_lmi_check(rep.k1, rep.k2, spec.alpha)
+        lines.append(
+            "seed paper's printed LMI P A^T + A P - 2 alpha P B B^T P < 0 (p2 = k1, p3 = k2): "
+            + ("holds" if chk.printed_holds else
+               f"FAILS (largest eigenvalue {chk.printed_max_eig:.4g} > 0 for every p1)")
+        )
+        iv = chk.transposed_p1_interval
+        lines.append(
+            "transposed form A^T P + P A - 2 alpha P B B^T P < 0: "
+            + (f"holds for p1 in ({iv[0]:.4g}, {iv[1]:.4g})" if iv else "fails for every p1")
+        )
+        doc["paper_lmi"] = {
+            "printed_holds": chk.printed_holds, "printed_max_eig": chk.printed_max_eig,
+            "transposed_holds": chk.transposed_holds, "transposed_p1_interval": iv,
+        }
+    for note in rep.notes:
+        lines.append(f"note: {note}")
+    lines.append("STABLE" if rep.stable else "NOT STABLE")
+    if not rep.stable:
+        doc["refusal"] = refusal(show, rep)
+    if json_out is not None:
+        write_json(Path(json_out), doc)
+    return "\n".join(lines), doc, rep.stable
+
+
+def parse_set(spec: str) -> tuple[list[str], list[Any]]:
+    """Parse ``a.b.c=v1,v2,...`` into ``(["a", "b", "c"], [v1, v2, ...])`` (YAML scalars)."""
+    if "=" not in spec:
+        raise UsageError(f"--set {spec!r}: expected KEY.PATH=V1,V2,...")
+    key, _, vals = spec.partition("=")
+    path = [p for p in key.strip().split(".") if p]
+    if not path or not vals.strip():
+        raise UsageError(f"--set {spec!r}: expected KEY.PATH=V1,V2,...")
+    values: list[Any] = []
+    for item in vals.split(","):
+        try:
+            values.append(yaml.safe_load(item.strip()))
+        except yaml.YAMLError:
+            raise UsageError(f"--set {spec!r}: cannot read value {item!r}") from None
+    return path, values
+
+
+def _set_in(raw: dict[str, Any], path: list[str], value: Any, spec: str) -> None:
+    node: Any = raw
+    for p in path[:-1]:
+        if not isinstance(node, dict):
+            raise UsageError(f"--set {spec}: {p!r} is not a mapping in the show file")
+        node = node.setdefault(p, {})
+    if not isinstance(node, dict):
+        raise UsageError(f"--set {spec}: {'.'.join(path[:-1])} is not a mapping")
+    node[path[-1]] = value
+
+
+def run_sweep(
+    *,
+    show_path: Path,
+    sets: list[str],
+    dt_s: float = 0.02,
+    avoidance: bool | None = None,
+    json_out: Path | None = None,
+    progress: bool = True,
+) -> tuple[str, list[dict[str, Any]]]:
+    """Simulate the show once per value (cartesian product over several ``--set``).
+
+    Returns the table (the paper's Table 5 layout: min distance, formation error, mean control
+    effort, plus collisions and time to formation) and the rows.
+    """
+    from showctl.show import load_show, load_show_dict
+    from showctl.sim import simulate
+
+    if not sets:
+        raise UsageError("sweep: expected at least one --set KEY.PATH=V1,V2,...")
+    base = load_show(show_path)
+    parsed = [parse_set(s) for s in sets]
+    rows: list[dict[str, Any]] = []
+    combos = list(itertools.product(*[vals for _, vals in parsed]))
+    is_paper_b = (
+        paper_scenario(base) == "triangle"
+        and len(parsed) == 1
+        and parsed[0][0] == ["controller", "avoidance", "b"]
+    )
+    steps = int(round(base.duration_s / dt_s)) * len(combos)
+    with _progress("sweeping", base.n, steps, progress) as cb:
+        done = 0
+        for combo in combos:
+            raw = copy.deepcopy(base.raw)
+            label = []
+            for (path, _), v in zip(parsed, combo, strict=True):
+                _set_in(raw, path, v, ".".join(path))
+                label.append(f"{'.'.join(path)}={v}")
+            show = load_show_dict(raw, path=f"{show_path} [{', '.join(label)}]")
+            res = simulate(show, dt_s=dt_s, avoidance=avoidance)
+            m = res.metrics
+            row: dict[str, Any] = {"values": {".".join(p): v for (p, _), v in
+                                              zip(parsed, combo, strict=True)}}
+            for k in ("min_inter_drone_distance_m", "final_formation_error_m",
+                      "mean_control_effort", "collisions", "time_to_formation_s",
+                      "peak_avoidance_accel_m_s2"):
+                row[k] = m[k]
+            if is_paper_b:
+                pb = PAPER_TABLE5.get(float(combo[0]))
+                row["paper"] = pb
+            rows.append(row)
+            done += res.steps
+            if cb is not None:
+                cb(done, steps)
+    names = [".".join(p).split(".")[-1] + " value" for p, _ in parsed]
+    head = names + ["min distance (m)", "formation error (m)", "mean control effort",
+                    "collisions", "time to formation (s)"]
+    if is_paper_b:
+        head += ["paper min dist", "paper form. err", "paper effort"]
+    table = [head]
+    for r in rows:
+        line = [_fmt(v) if not isinstance(v, str) else v for v in r["values"].values()]
+        line += [_fmt(r["min_inter_drone_distance_m"]), _fmt(r["final_formation_error_m"]),
+                 _fmt(r["mean_control_effort"]), _fmt(r["collisions"]),
+                 _fmt(r["time_to_formation_s"])]
+        if is_paper_b:
+            pb = r.get("paper")
+            line += (["-", "-", "-"] if pb is None else
+                     [_fmt(pb["min_inter_drone_distance_m"]), _fmt(pb["final_formation_error_m"]),
+                      _fmt(pb["mean_control_effort"])])
+        table.append(line)
+    title = (f"{base.name}: sweep of {', '.join('.'.join(p) for p, _ in parsed)} at dt {dt_s:g} s"
+             + (" (layout of the seed paper's Table 5)" if is_paper_b else ""))
+    if json_out is not None:
+        write_json(Path(json_out), {"show": str(show_path), "dt_s": dt_s, "rows": rows})
+    return title + "\n" + _align(table), rows
+
+
+# ---------------------------------------------------------------------------------------------
+# Commands
+
+ShowArg = Annotated[Path, typer.Argument(help="Show file (YAML).")]
+DtOpt = Annotated[float, typer.Option("--dt", help="Loop period and integration step, s.")]
+JsonOpt = Annotated[Path | None, typer.Option("--json", help="Write the results as JSON here.")]
+
+
+@app.command()
+@guarded
+def simulate(
+    show: ShowArg,
+    no_avoidance: Annotated[bool, typer.Option("--no-avoidance",
+                                               help="Consensus only: switch APF avoidance off.")
+                            ] = False,
+    dt: DtOpt = 0.02,
+    json_out: JsonOpt = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Write a PNG figure here.")] = None,
+    trajectory: Annotated[Path | None, typer.Option(
+        "--trajectory", help="Write the time series here (.npz or .csv).")] = None,
+    anchoring: Annotated[bool | None, typer.Option(
+        "--anchoring/--no-anchoring", help="Override the show's anchoring.")] = None,
+    duration: Annotated[float | None, typer.Option(
+        "--duration", help="Simulated time, s (default: the show's).")] = None,
+) -> None:
+    """Simulate a show in closed loop and print the metrics (paper's figures beside, if any)."""
+    text, _ = run_simulate(show_path=show, dt_s=dt, avoidance=False if no_avoidance else None,
+                           anchoring=anchoring, duration_s=duration, json_out=json_out,
+                           plot_out=plot, trajectory_out=trajectory)
+    typer.echo(text)
+
+
+@app.command()
+@guarded
+def gains(
+    show: ShowArg,
+    dt: Annotated[float, typer.Option("--dt", help="Loop period for the sampled check, s.")
+                  ] = 0.02,
+    anchoring: Annotated[bool | None, typer.Option(
+        "--anchoring/--no-anchoring", help="Override the show's anchoring.")] = None,
+    json_out: JsonOpt = None,
+) -> None:
+    """Design or check the show's gains: alpha, gains, slowest eigenvalue, settling time.
+
+    Exits 1 with a refusal when the gains do not stabilise the show's graph.
+    """
+    text, doc, stable = run_gains(show_path=show, dt_s=dt, anchoring=anchoring,
+                                  json_out=json_out)
+    typer.echo(text)
+    if not stable:
+        typer.echo(f"error: {doc['refusal']}", err=True)
+        raise typer.Exit(1)
+
+
+@app.command()
+@guarded
+def sweep(
+    show: ShowArg,
+    set_: Annotated[list[str], typer.Option(
+        "--set", help="KEY.PATH=V1,V2,... e.g. controller.avoidance.b=5,10,20 (repeatable).")],
+    dt: DtOpt = 0.02,
+    no_avoidance: Annotated[bool, typer.Option("--no-avoidance", help="Avoidance off.")
+                            ] = False,
+    json_out: JsonOpt = None,
+) -> None:
+    """Simulate once per value of a show parameter; one row per value (paper's Table 5 layout)."""
+    text, _ = run_sweep(show_path=show, sets=set_, dt_s=dt,
+                        avoidance=False if no_avoidance else None, json_out=json_out)
+    typer.echo(text)
