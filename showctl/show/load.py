@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import difflib
 import os
+import reprlib
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -38,10 +40,14 @@ from showctl.show.topology import (
     unreached_from,
     unreaching_to,
 )
-from showctl.show.yamlnodes import LinedDocument, Path, load_with_lines
+from showctl.show.yamlnodes import LinedDocument, Path, YAMLTooLarge, load_with_lines
 
 MAX_ERRORS = 50
 MAX_BYTES = 64 * 1024 * 1024
+MAX_COORD_M = 1.0e6
+"""Largest |coordinate| accepted in the show frame, m (1000 km: beyond it a show is a typo)."""
+MAX_COMPLETE_DRONES = 2000
+"""Largest swarm for ``graph: {kind: complete}`` (N^2 edges); larger swarms should use knn."""
 
 # what a union-typed field expects, in words (pydantic reports one error per union member)
 _UNION_EXPECT = {
@@ -63,9 +69,26 @@ def _fmt_path(path: Path) -> str:
     return out or "(top level)"
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel = 3
+_REPR.maxlist = 6
+_REPR.maxdict = 4
+_REPR.maxstring = 40
+_REPR.maxother = 40
+_REPR.maxlong = 40
+
+
 def _short(v: Any) -> str:
-    s = repr(v)
+    """A short repr of a (possibly huge) value, for messages."""
+    s = _REPR.repr(v)
     return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _drones_text(idx: np.ndarray) -> str:
+    """``drone 3`` or ``drones 2, 3`` (1-based) from 0-based indices, at most 10 named."""
+    shown = ", ".join(str(int(i) + 1) for i in idx[:10])
+    more = f" and {len(idx) - 10} more" if len(idx) > 10 else ""
+    return ("drone " if len(idx) == 1 else "drones ") + shown + more
 
 
 class _Errors:
@@ -139,17 +162,40 @@ def load_show(path: str | os.PathLike[str]) -> Show:
     try:
         doc = load_with_lines(text)
     except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else 1
-        problem = (exc.problem or exc.context or "invalid YAML").strip()
-        raise ShowFileError([f"{fname}:{line}: YAML syntax error: {problem}"]) from None
+        raise ShowFileError([_yaml_message(fname, exc)]) from None
+    except YAMLTooLarge as exc:
+        raise ShowFileError([f"{fname}:{exc.line}: YAML: {exc.message}"]) from None
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, max(exc.position, 0)) + 1
+        ch = exc.character if isinstance(exc.character, int) else ord(exc.character)
+        raise ShowFileError(
+            [f"{fname}:{line}: character #x{ch:04x} is not allowed in YAML: expected plain text"]
+        ) from None
     except yaml.YAMLError as exc:
         raise ShowFileError([f"{fname}: YAML error: {str(exc).splitlines()[0]}"]) from None
     except RecursionError:
-        raise ShowFileError([f"{fname}: YAML nested too deeply"]) from None
+        raise ShowFileError(
+            [f"{fname}: YAML nested too deeply: expected a show (a few levels of nesting)"]
+        ) from None
     if doc.data is None:
         raise ShowFileError([f"{fname}:1: file is empty: expected a YAML mapping (a show)"])
     return _validate(doc.data, fname, doc)
+
+
+def _yaml_message(fname: str, exc: yaml.MarkedYAMLError) -> str:
+    """One line for a PyYAML error: line of the problem, the problem and its context."""
+    mark = exc.problem_mark or exc.context_mark
+    line = mark.line + 1 if mark is not None else 1
+    problem = (exc.problem or "").strip()
+    context = (exc.context or "").strip()
+    text = problem or context or "invalid YAML"
+    if problem and context:
+        text = f"{problem} ({context})"
+    if isinstance(exc, yaml.constructor.ConstructorError):
+        if "constructor for the tag" in problem:
+            text += ": expected plain YAML (no application tags)"
+        return f"{fname}:{line}: YAML error: {text}"
+    return f"{fname}:{line}: YAML syntax error: {text}"
 
 
 def load_show_dict(mapping: Any, path: str = "<dict>") -> Show:
@@ -160,9 +206,25 @@ def load_show_dict(mapping: Any, path: str = "<dict>") -> Show:
 # --------------------------------------------------------------------------- pydantic
 
 
-def _walk_loc(data: Any, loc: tuple[Any, ...], etype: str) -> Path:
-    """Strip pydantic's union-member tags from ``loc``, keeping only real data keys."""
+_Tags = tuple[tuple[int, str], ...]
+
+
+@dataclass
+class _PErr:
+    """One pydantic error: its data path, the union tags it passed through, the raw error."""
+
+    path: Path
+    tags: _Tags
+    err: dict[str, Any]
+
+
+def _walk_loc(data: Any, loc: tuple[Any, ...], etype: str) -> tuple[Path, _Tags]:
+    """Split pydantic's ``loc`` into the real data path and its union-member tags.
+
+    A tag is returned as ``(depth, tag)``: the union sits at ``path[:depth]``.
+    """
     out: list[str | int] = []
+    tags: list[tuple[int, str]] = []
     cur = data
     for i, el in enumerate(loc):
         last = i == len(loc) - 1
@@ -170,15 +232,72 @@ def _walk_loc(data: Any, loc: tuple[Any, ...], etype: str) -> Path:
             if el in cur:
                 out.append(el)
                 cur = cur[el]
-            elif last and etype in ("missing", "extra_forbidden"):
+            elif last and etype in ("missing", "extra_forbidden", "invalid_key"):
                 out.append(el)
+            else:
+                tags.append((len(out), str(el)))
         elif isinstance(cur, list):
             if isinstance(el, int) and 0 <= el < len(cur):
                 out.append(el)
                 cur = cur[el]
-        else:
-            break
-    return tuple(out)
+            elif not isinstance(el, int):
+                tags.append((len(out), str(el)))
+        else:  # a scalar has no children: what is left of loc are union tags
+            tags.append((len(out), str(el)))
+    return tuple(out), tuple(tags)
+
+
+# errors that say only "this value is not of this member's type"
+_TYPE_ERRORS = {
+    "int_type",
+    "int_parsing",
+    "int_from_float",
+    "float_type",
+    "float_parsing",
+    "bool_type",
+    "bool_parsing",
+    "string_type",
+    "list_type",
+    "dict_type",
+    "model_type",
+    "model_attributes_type",
+    "literal_error",
+}
+
+
+def _prune_unions(items: list[_PErr]) -> list[_PErr]:
+    """Keep, at every union, only the errors of the member the value came closest to matching.
+
+    pydantic reports every member's errors (``drones: [...]`` fails both as an integer and as a
+    list). The member whose errors lie deepest in the data wins (the value had its shape), then
+    the one with errors beyond mere type mismatches, then the one with fewest errors. When no
+    member got past the value's own type, one error with ``type == "union"`` stands for all.
+    """
+    out: list[_PErr] = []
+    groups: dict[Path, dict[str, list[_PErr]]] = {}
+    for it in items:
+        if not it.tags:
+            out.append(it)
+            continue
+        depth, tag = it.tags[0]
+        groups.setdefault(it.path[:depth], {}).setdefault(tag, []).append(it)
+
+    def score(members: list[_PErr]) -> tuple[int, bool, int]:
+        depth = min(len(m.path) for m in members)
+        beyond_type = any(m.err["type"] not in _TYPE_ERRORS for m in members)
+        return depth, beyond_type, -len(members)
+
+    for prefix, by_tag in groups.items():
+        scored = [(score(m), m) for m in by_tag.values()]
+        best = max(sc for sc, _ in scored)
+        winners = [m for sc, m in scored if sc == best]
+        if len(winners) > 1 and best[0] == len(prefix) and not best[1]:
+            first = winners[0][0]
+            err = {"type": "union", "input": first.err.get("input"), "msg": first.err.get("msg")}
+            out.append(_PErr(prefix, (), err))
+            continue
+        out.extend(_prune_unions([_PErr(m.path, m.tags[1:], m.err) for m in winners[0]]))
+    return out
 
 
 def _expect(err: dict[str, Any]) -> str:
@@ -186,9 +305,14 @@ def _expect(err: dict[str, Any]) -> str:
     ctx = err.get("ctx") or {}
     inp = err.get("input")
     got = f", got {_short(inp)}"
+    big_int = isinstance(inp, int) and not isinstance(inp, bool)
     table: dict[str, Callable[[], str]] = {
         "float_parsing": lambda: "expected a number" + got,
-        "float_type": lambda: "expected a number" + got,
+        "float_type": lambda: (
+            "expected a number of sensible size, got a " + f"{len(str(inp))}-digit integer"
+            if big_int
+            else "expected a number" + got
+        ),
         "finite_number": lambda: "expected a finite number" + got,
         "int_parsing": lambda: "expected an integer" + got,
         "int_type": lambda: "expected an integer" + got,
@@ -206,17 +330,22 @@ def _expect(err: dict[str, Any]) -> str:
         "less_than_equal": lambda: f"expected a number <= {ctx.get('le')}" + got,
         "literal_error": lambda: f"expected one of {ctx.get('expected')}" + got,
         "too_short": lambda: f"expected at least {ctx.get('min_length')} item(s)" + got,
+        "too_long": lambda: f"expected at most {ctx.get('max_length')} item(s)",
         "missing": lambda: "missing required key",
+        "invalid_key": lambda: "expected a string key" + got,
     }
     f = table.get(t)
-    return f() if f else f"{err.get('msg', 'invalid value')}{got}"
+    return f() if f else f"expected a valid value ({err.get('msg', 'invalid')}){got}"
 
 
 def _pydantic_errors(exc: pydantic.ValidationError, data: Any, errs: _Errors) -> None:
-    by_path: dict[Path, list[dict[str, Any]]] = {}
+    raw: list[_PErr] = []
     for e in exc.errors():
-        path = _walk_loc(data, tuple(e["loc"]), e["type"])
-        by_path.setdefault(path, []).append(dict(e))
+        path, tags = _walk_loc(data, tuple(e["loc"]), e["type"])
+        raw.append(_PErr(path, tags, dict(e)))
+    by_path: dict[Path, list[dict[str, Any]]] = {}
+    for it in _prune_unions(raw):
+        by_path.setdefault(it.path, []).append(it.err)
     for path, items in by_path.items():
         types = {e["type"] for e in items}
         if "extra_forbidden" in types:
@@ -232,8 +361,15 @@ def _pydantic_errors(exc: pydantic.ValidationError, data: Any, errs: _Errors) ->
             errs.add(path[:-1] if path else path, f"missing required key '{path[-1]}'")
             continue
         name = next((p for p in reversed(path) if isinstance(p, str)), "")
-        if len(items) > 1 and name in _UNION_EXPECT:
-            errs.add(path, f"expected {_UNION_EXPECT[name]}, got {_short(items[0].get('input'))}")
+        if path == ("version",):
+            got = _short(items[0].get("input"))
+            errs.add(path, f"expected 1 (the only show-file version), got {got}")
+        elif items[0]["type"] == "union":
+            want = _UNION_EXPECT.get(name)
+            if want is None:
+                errs.add(path, f"expected a valid value, got {_short(items[0].get('input'))}")
+            else:
+                errs.add(path, f"expected {want}, got {_short(items[0].get('input'))}")
         else:
             errs.add(path, _expect(items[0]))
 
@@ -283,7 +419,17 @@ def _rows(
     arr = np.zeros((len(value), 3))
     for i, row in enumerate(value):
         arr[i, : len(row)] = row
+    far = np.flatnonzero(np.any(np.abs(arr) > MAX_COORD_M, axis=1))
+    if len(far):
+        i = int(far[0])
+        errs.add(path + (i,), _too_far(arr[i]))
+        return None
     return arr
+
+
+def _too_far(p: np.ndarray) -> str:
+    big = float(np.max(np.abs(p)))
+    return f"expected coordinates within {MAX_COORD_M:g} m of the show origin, got {big:g}"
 
 
 def _point(value: list[float], path: Path, errs: _Errors) -> np.ndarray | None:
@@ -292,6 +438,9 @@ def _point(value: list[float], path: Path, errs: _Errors) -> np.ndarray | None:
         return None
     p = np.zeros(3)
     p[: len(value)] = value
+    if np.any(np.abs(p) > MAX_COORD_M):
+        errs.add(path, _too_far(p))
+        return None
     return p
 
 
@@ -313,8 +462,12 @@ def _increasing(times: list[float], base: Path, errs: _Errors, duration: float, 
 def _validate(data: Any, fname: str, doc: LinedDocument | None) -> Show:
     errs = _Errors(fname, doc)
     if doc is not None:
-        for path, _line in doc.duplicates:
-            errs.add(path, "duplicate key", key=True)
+        for path, _line, first in doc.duplicates:
+            errs.add(
+                path,
+                f"duplicate key '{path[-1]}' (first at line {first}): expected each key once",
+                key=True,
+            )
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise ShowFileError(
@@ -448,6 +601,12 @@ def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Sh
             ("graph", "edges"),
             f"expected no edges for graph kind {g.kind} (edges are for kind explicit)",
         )
+    if g.kind == "complete" and n > MAX_COMPLETE_DRONES:
+        errs.add(
+            ("graph", "kind"),
+            f"expected at most {MAX_COMPLETE_DRONES} drones for a complete graph (N^2 edges), "
+            f"got {n}: use kind knn",
+        )
     ctrl = _controller(m, n, errs)
     geofence = _geofence(m, errs)
     if errs.items or not offsets or len(offsets) != len(m.formations):
@@ -536,16 +695,26 @@ def _shape(sh: S.ShapeModel, n: int, p: Path, errs: _Errors) -> np.ndarray | Non
         return None
     if center is None:
         return None
-    return shape_offsets(
-        sh.kind,
-        n,
-        center_m=center,
-        radius_m=sh.radius_m,
-        spacing_m=sh.spacing_m,
-        columns=sh.columns,
-        phase_deg=sh.phase_deg,
-        plane=sh.plane,
-    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        arr = shape_offsets(
+            sh.kind,
+            n,
+            center_m=center,
+            radius_m=sh.radius_m,
+            spacing_m=sh.spacing_m,
+            columns=sh.columns,
+            phase_deg=sh.phase_deg,
+            plane=sh.plane,
+        )
+    if not np.all(np.abs(arr) <= MAX_COORD_M):  # also catches inf/nan from overflow
+        size = sh.radius_m if need == "radius_m" else sh.spacing_m
+        errs.add(
+            p + (need,),
+            f"expected a shape within {MAX_COORD_M:g} m of the show origin, "
+            f"{need} {size:g} puts drones beyond it",
+        )
+        return None
+    return arr
 
 
 def _amplitude(value: Any, n: int, p: Path, errs: _Errors) -> np.ndarray | None:
@@ -574,7 +743,7 @@ def _edges(edges: list[list[int]], n: int, errs: _Errors) -> np.ndarray | None:
             errs.add(p, f"expected two different drones, got a self-loop [{a}, {b}]")
             ok = False
         if (a, b) in seen:
-            errs.add(p, f"duplicate edge [{a}, {b}]")
+            errs.add(p, f"expected each edge once, got [{a}, {b}] again")
             ok = False
         seen.add((a, b))
         out.append((a - 1, b - 1))
@@ -615,18 +784,15 @@ def _controller(m: S.ShowFile, n: int, errs: _Errors) -> ControllerSpec | None:
 
 
 def _connectivity(edges0: np.ndarray, n: int, an: AnchoringSpec, errs: _Errors) -> None:
-    def names(idx: np.ndarray) -> str:
-        shown = ", ".join(str(int(i) + 1) for i in idx[:10])
-        return shown + (f" and {len(idx) - 10} more" if len(idx) > 10 else "")
-
     if an.enabled:
         pins = np.flatnonzero(an.pin_mask(n))
         lost = unreached_from(edges0, n, pins)
         if len(lost):
+            verb = "receives" if len(lost) == 1 else "receive"
             errs.add(
                 ("graph",),
-                f"expected every drone to reach a pinned drone: drones {names(lost)} "
-                "receive nothing from any pinned drone",
+                f"expected every drone to reach a pinned drone: {_drones_text(lost)} "
+                f"{verb} nothing from any pinned drone",
             )
         return
     if is_strongly_connected(edges0, n):
@@ -635,7 +801,7 @@ def _connectivity(edges0: np.ndarray, n: int, an: AnchoringSpec, errs: _Errors) 
     if len(lost):
         errs.add(
             ("graph",),
-            f"expected a strongly connected graph: drones {names(lost)} "
+            f"expected a strongly connected graph: {_drones_text(lost)} "
             "cannot be reached from drone 1",
         )
     else:
@@ -643,7 +809,7 @@ def _connectivity(edges0: np.ndarray, n: int, an: AnchoringSpec, errs: _Errors) 
         errs.add(
             ("graph",),
             f"expected a strongly connected graph: drone 1 cannot be reached "
-            f"from drones {names(lost)}",
+            f"from {_drones_text(lost)}",
         )
 
 
@@ -702,8 +868,21 @@ def _geofence(m: S.ShowFile, errs: _Errors) -> GeofenceSpec | None:
         if bad:
             errs.add(p + (src, bad[0]), f"expected 2 numbers per vertex, got {len(pts[bad[0]])}")
             return None
+        if src == "polygon":
+            far = [i for i, r in enumerate(pts) if max(abs(v) for v in r) > MAX_COORD_M]
+            if far:
+                errs.add(p + (src, far[0]), _too_far(np.asarray(pts[far[0]], dtype=float)))
+                return None
         arr = np.asarray(pts, dtype=float)
         if src == "polygon_latlon":
+            off = np.flatnonzero((np.abs(arr[:, 0]) > 90) | (np.abs(arr[:, 1]) > 180))
+            if len(off):
+                i = int(off[0])
+                errs.add(
+                    p + (src, i),
+                    f"expected [lat, lon] degrees within +-90, +-180, got {_short(pts[i])}",
+                )
+                return None
             if m.origin is None:
                 errs.add(p + (src,), "expected an 'origin' in the show to place a lat/lon geofence")
                 return None

@@ -7,9 +7,10 @@ prints ``ShowFile.model_json_schema()``.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic_core import PydanticCustomError
 
 Row = list[float]
 """One point: 2 (x, y) or 3 (x, y, z) coordinates, show frame ENU, m."""
@@ -17,12 +18,19 @@ Row = list[float]
 Rows = list[Row]
 """One point per drone, in drone order."""
 
+MAX_DRONES = 100_000
+"""Largest swarm a show may declare (a typo guard: a show of 10**9 drones exhausts memory)."""
+
 PosFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, populate_by_name=True)
+    # strict: a string is not a number ("10"), a bool is not an integer (true), 2.0 is not an id;
+    # YAML already gives numbers and booleans their types
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, populate_by_name=True, strict=True
+    )
 
 
 class DroneEntry(_Model):
@@ -32,7 +40,9 @@ class DroneEntry(_Model):
     sysid: (
         Annotated[int, Field(ge=1, le=250, description="MAVLink system id of its vehicle")] | None
     ) = None
-    network: Annotated[int, Field(ge=0, description="MAVLink network index (>250 drones)")] = 0
+    network: Annotated[
+        int, Field(ge=0, le=MAX_DRONES, description="MAVLink network index (>250 drones)")
+    ] = 0
     start: Row | None = Field(None, description="start position, show frame ENU m")
 
 
@@ -169,7 +179,7 @@ class ShowFile(_Model):
 
     version: Literal[1]
     name: str = "untitled"
-    drones: Annotated[int, Field(ge=1)] | list[DroneEntry]
+    drones: Annotated[int, Field(ge=1, le=MAX_DRONES)] | list[DroneEntry]
     initial: Rows | None = None
     graph: GraphModel = Field(default_factory=GraphModel)
     controller: ControllerModel = Field(default_factory=ControllerModel)
@@ -181,3 +191,13 @@ class ShowFile(_Model):
     altitude_m: NonNegFloat = 0.0
     origin: OriginModel | None = None
     safety: SafetyModel = Field(default_factory=SafetyModel)
+
+    @field_validator("version", mode="before")
+    @classmethod
+    def _version_is_int(cls, v: Any) -> Any:
+        # Literal[1] alone accepts true and 1.0 (they compare equal to 1)
+        if type(v) is not int:
+            raise PydanticCustomError(
+                "literal_error", "Input should be 1", {"expected": "1 (an integer)"}
+            )
+        return v

@@ -40,7 +40,7 @@ def shape_offsets(
         pts[:, b] = radius_m * np.sin(ang)
     elif kind == "grid":
         assert spacing_m is not None
-        cols = columns or int(np.ceil(np.sqrt(n)))
+        cols = min(columns or int(np.ceil(np.sqrt(n))), n)  # more columns than drones: one row
         rows = int(np.ceil(n / cols))
         idx = np.arange(n)
         pts[:, a] = (idx % cols - (cols - 1) / 2.0) * spacing_m
