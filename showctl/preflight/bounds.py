@@ -125,13 +125,14 @@ def _sinusoid_bound(
 
 
 def jump_times(ref: Reference, t_end_s: float) -> list[float]:
-    """Times in ``[0, t_end_s]`` where the reference may jump: ends of un-ramped sinusoids."""
+    """Times in ``[0, t_end_s)`` where the reference may jump: ends of un-ramped sinusoids (an
+    end at the show's end is not flown)."""
     out: list[float] = []
     for m in ref.motions:
         if m.ramp_s > 0.0:
             continue
         for t in (m.t_start_s, m.t_end_s):
-            if np.isfinite(t) and 0.0 <= t <= t_end_s:
+            if np.isfinite(t) and 0.0 <= t < t_end_s:
                 out.append(float(t))
     return sorted(set(out))
 

@@ -203,7 +203,7 @@ def continuity_check(show: Show) -> list[Finding]:
         if m.ramp_s > 0.0:
             continue
         for t in (m.t_start_s, m.t_end_s):
-            if not (np.isfinite(t) and 0.0 <= t <= dur):
+            if not (np.isfinite(t) and 0.0 <= t < dur):  # an end at the show's end is not flown
                 continue
             f, df, _ = m.sample(np.array([t]))
             jp = np.linalg.norm(f[0], axis=-1)

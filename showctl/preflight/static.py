@@ -165,15 +165,6 @@ def _drone_checks(show: Show) -> list[_DroneCheck]:
             simple("vertical_speed", "m/s", "vertical speed", lv),
         )
     )
-    if lim.max_speed_m_s < math.hypot(lh, lv):
-        out.append(
-            _DroneCheck(
-                "speed", "m/s", lim.max_speed_m_s,
-                lambda h, hd, hdd: _nrm(hd),
-                _lip(lambda A, J: _nrm(A)),
-                simple("speed", "m/s", "speed", lim.max_speed_m_s),
-            )
-        )
     out.append(
         _DroneCheck(
             "acceleration", "m/s^2", la,
@@ -441,6 +432,27 @@ def _refine_pairs(
     return evaluated, len(a)
 
 
+def _closing(
+    best: tuple[float, float, int, int], chord: np.ndarray, zone: float, ra: np.ndarray,
+    rb: np.ndarray, hda: np.ndarray, hdb: np.ndarray, pi: np.ndarray, pj: np.ndarray,
+    ta: float, tb: float,
+) -> tuple[float, float, int, int]:
+    """Largest closing speed ``-d|r|/dt`` at the ends of an interval, over the pairs whose
+    chord enters the zone during it (the speed at which they approach the avoidance disc)."""
+    inz = chord <= zone
+    if not inz.any():
+        return best
+    out = best
+    for r, hd, t in ((ra, hda, ta), (rb, hdb, tb)):
+        rr = r[inz]
+        rd = hd[pi[inz]] - hd[pj[inz]]
+        vc = -np.sum(rr * rd, axis=-1) / np.maximum(_nrm(rr), 1e-12)
+        k = int(np.argmax(vc))
+        if vc[k] > out[0]:
+            out = (float(vc[k]), float(t), int(pi[inz][k]), int(pj[inz][k]))
+    return out
+
+
 def _chord_min(ra: np.ndarray, rb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closest approach to 0 of the chord from ``ra`` to ``rb`` (..., 3): (distance, s in
     [0, 1])."""
@@ -470,7 +482,7 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
     -------
     PreflightReport
         Findings of the checks ``min_distance``, ``horizontal_speed``, ``vertical_speed``,
-        (``speed``), ``acceleration``, (``horizontal_accel``, ``vertical_accel``), ``altitude``,
+        ``acceleration``, (``horizontal_accel``, ``vertical_accel``), ``altitude``,
         ``ground``, ``min_nav_altitude``, ``geofence``, ``avoidance_room``, ``closing_speed``,
         and figures ``min_distance_m`` (with its pair and time), ``max_*``, ``samples``, ...
     """
@@ -553,16 +565,6 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
                     gmin = (float(dnn[kk, 1]), float(tc[k]), a_, b_)
             pr = tree.query_pairs(r_search + reach_at[k], output_type="ndarray")
             pairs_at.append(pr[:, 0].astype(np.int64) * n + pr[:, 1])
-            if av.enabled and len(pr):
-                r = h[k, pr[:, 0]] - h[k, pr[:, 1]]
-                rd = hd[k, pr[:, 0]] - hd[k, pr[:, 1]]
-                dist = _nrm(r)
-                inz = dist <= zone
-                if inz.any():
-                    vc = np.where(inz, -np.sum(r * rd, axis=-1) / np.maximum(dist, 1e-12), 0.0)
-                    kk = int(np.argmax(vc))
-                    if vc[kk] > closing[0]:
-                        closing = (float(vc[kk]), float(tc[k]), int(pr[kk, 0]), int(pr[kk, 1]))
         for k in range(m):
             keys = np.union1d(pairs_at[k], pairs_at[k + 1])
             if not len(keys):
@@ -576,6 +578,9 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
                 if bad.any():
                     log.add(keys[bad], dd[bad], np.full(int(bad.sum()), tk), np.array(dt[k]))
             chord, _s = _chord_min(ra, rb)
+            if av.enabled:
+                closing = _closing(closing, chord, zone, ra, rb, hd[k], hd[k + 1], pi, pj,
+                                   tc[k], tc[k + 1])
             acheap = _nrm(A[k, pi]) + _nrm(A[k, pj])
             lb = chord - acheap * dt[k] ** 2 / 8.0
             und = lb < thr_d
