@@ -304,6 +304,8 @@ class Emulator:
         self.takeoff_t0 = np.zeros(n)
         self.rtl_phase = np.zeros(n, dtype=np.int64)
         self.rtl_alt = np.zeros(n)
+        self.ramp_t0 = np.full(n, np.inf)  # PX4 takeoff ramp start (inf: not ramping)
+        self.land_detect_t = np.zeros(n)  # PX4 land detector: time in a landed-looking state
         # setpoints (world ENU)
         self.sp_pos = np.zeros((n, 3))
         self.sp_vel = np.zeros((n, 3))
@@ -763,6 +765,8 @@ class Emulator:
         if np.any(to):
             speed, ramp = self._takeoff_speed()
             frac = np.clip((t - self.takeoff_t0[to]) / max(ramp, 1e-6), 0.0, 1.0)
+            if self.px4:
+                frac = np.ones_like(frac)  # PX4: the generic takeoff ramp below applies
             vz = np.clip(self.vp.kp_pos * (self.takeoff_alt[to] - pos[to, 2]), 0.0, speed * frac)
             cmd.use_pos[to] = [True, True, False]
             cmd.use_vel[to] = [False, False, True]
@@ -797,8 +801,19 @@ class Emulator:
             cmd.use_acc[sink] = False
             cmd.use_vel[sink] = True
             cmd.vel_enu_m_s[sink] = [0.0, 0.0, -0.6]
-        # on the ground and not taking off: stay put (motors at idle)
-        idle = self.ground & ~to & ~(sp & (cmd.use_vel[:, 2] | cmd.use_pos[:, 2] | cmd.use_acc[:, 2]))
+        climb = (
+            (cmd.use_vel[:, 2] & (cmd.vel_enu_m_s[:, 2] > 0.05))
+            | (cmd.use_pos[:, 2] & (cmd.pos_enu_m[:, 2] > pos[:, 2] + 0.1))
+            | (cmd.use_acc[:, 2] & ~cmd.use_vel[:, 2] & ~cmd.use_pos[:, 2]
+               & (cmd.acc_enu_m_s2[:, 2] > 0.05))
+        )
+        if self.px4:
+            self._px4_takeoff_ramp(t, cmd, climb)
+        # on the ground and not asked to climb: stay put (motors at idle)
+        lifting = climb & self.armed & (self.px4 | to)
+        if self.px4:
+            lifting &= t >= self.ramp_t0
+        idle = self.ground & ~lifting
         if np.any(idle):
             cmd.use_pos[idle] = True
             cmd.use_vel[idle] = False
@@ -806,6 +821,30 @@ class Emulator:
             cmd.pos_enu_m[idle] = pos[idle]
             cmd.pos_enu_m[idle, 2] = 0.0
         return cmd
+
+    def _px4_takeoff_ramp(self, t: float, cmd: Command, climb: np.ndarray) -> None:
+        """PX4 TakeoffHandling: after MPC_SPOOLUP_TIME since arming, the first climb of a landed
+        vehicle ramps its upward speed from 0 over MPC_TKO_RAMP_T (any mode, offboard too)."""
+        p = self.params[0]
+        spool, ramp_t = p["MPC_SPOOLUP_TIME"], max(p["MPC_TKO_RAMP_T"], 1e-3)
+        start = (self.armed & self.ground & climb & ~np.isfinite(self.ramp_t0)
+                 & (t >= self.armed_t + spool))
+        self.ramp_t0[start] = t
+        ramping = self.armed & np.isfinite(self.ramp_t0) & (t - self.ramp_t0 < ramp_t)
+        if not np.any(ramping):
+            return
+        frac = np.clip((t - self.ramp_t0[ramping]) / ramp_t, 0.0, 1.0)
+        up = np.where(cmd.use_vel[ramping, 2], np.maximum(cmd.vel_enu_m_s[ramping, 2], 0.0),
+                      p["MPC_TKO_SPEED"])
+        pz = cmd.use_pos[ramping, 2]
+        vz = np.where(
+            pz, self.vp.kp_pos * (cmd.pos_enu_m[ramping, 2] - self.state.pos_enu_m[ramping, 2]),
+            cmd.vel_enu_m_s[ramping, 2],
+        )
+        idx = np.nonzero(ramping)[0]
+        cmd.use_pos[idx, 2] = False
+        cmd.use_vel[idx, 2] = True
+        cmd.vel_enu_m_s[idx, 2] = np.minimum(vz, up * frac)
 
     def _takeoff_speed(self) -> tuple[float, float]:
         p = self.params[0]
@@ -825,6 +864,7 @@ class Emulator:
 
     def _after_step(self, t: float, dt: float) -> None:
         """Mode logic after the physics: ground contact, takeoff done, failsafes, auto-disarm."""
+        self._dt = dt
         pos, vel = self.state.pos_enu_m, self.state.vel_enu_m_s
         g = on_ground(self.state)
         self.ground = g
@@ -878,11 +918,16 @@ class Emulator:
         landing_beh = (beh == Behaviour.LAND) | ((beh == Behaviour.RTL) & (self.rtl_phase == 2))
         if self.px4:
             # land detector: on the ground ~3.5 s in an auto/offboard mode (not without sticks)
-            detect = g & armed & (beh != Behaviour.SINK) & (self.ground_t >= 3.5)
+            looks_landed = g & armed & (beh != Behaviour.SINK)
+            self.land_detect_t = np.where(looks_landed, self.land_detect_t + self._dt, 0.0)
+            detect = looks_landed & (self.land_detect_t >= 3.5)
             never = armed & ~self.has_flown
             landed = ~armed & g | detect | (never & g)
-            disarm_prflt = never & (t - self.armed_t > self._p("COM_DISARM_PRFLT"))
-            disarm_land = self.has_flown & detect & (self.ground_t >= 3.5 + self._p("COM_DISARM_LAND"))
+            disarm_prflt = never & ~np.isfinite(self.ramp_t0) & (
+                t - self.armed_t > self._p("COM_DISARM_PRFLT"))
+            disarm_land = self.has_flown & detect & (
+                self.land_detect_t >= 3.5 + self._p("COM_DISARM_LAND"))
+            self.ramp_t0[(detect & self.has_flown) | ~armed] = np.inf
             disarm = armed & (disarm_prflt | disarm_land) & ~self.takeoff_active
         else:
             landed = g & (~armed | ~self.has_flown | (self.ground_t >= 1.0))
@@ -951,6 +996,8 @@ class Emulator:
         self.armed_t[i] = t
         self.has_flown[i] = False
         self.ground_t[i] = 0.0
+        self.ramp_t0[i] = np.inf
+        self.land_detect_t[i] = 0.0
         self.home_enu_m[i] = self.state.pos_enu_m[i]
         self.hold_pos[i] = self.state.pos_enu_m[i]
         if self.flavor.behaviour_of[self.mode[i]] == Behaviour.TAKEOFF:
@@ -971,6 +1018,7 @@ class Emulator:
             self.failsafe[i] = False
         else:
             self.failsafe[i] = False
+            self.prearm_next_t[i] = t + 30.0
             self._text(i, mavc.MAV_SEVERITY_INFO, "Disarming motors")
 
     # ------------------------------------------------------------------ readiness
@@ -1150,8 +1198,8 @@ class Emulator:
         )
 
     def _msg_global_pos(self, i: int) -> Any:
-        if not self.ekf_ok[i] and not self.px4:
-            return None
+        if not (self.gps_ok[i] if self.px4 else self.ekf_ok[i]):
+            return None  # no global position estimate yet
         lat, lon, alt = self._geodetic()[i]
         p = self.state.pos_enu_m[i]
         v = self.state.vel_enu_m_s[i]

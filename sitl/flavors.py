@@ -214,6 +214,7 @@ class PX4Flavor(Flavor):
         "MPC_ACC_DOWN_MAX": (3.0, P_REAL32),
         "MPC_TKO_SPEED": (1.5, P_REAL32),
         "MPC_TKO_RAMP_T": (3.0, P_REAL32),
+        "MPC_SPOOLUP_TIME": (1.0, P_REAL32),
         "MPC_LAND_SPEED": (0.7, P_REAL32),
         "MPC_LAND_ALT1": (10.0, P_REAL32),
         "MIS_TAKEOFF_ALT": (2.5, P_REAL32),
