@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -176,6 +177,8 @@ def main() -> None:
         "numpy": np.__version__,
         "machine": platform.machine(),
         "dt_s": dt,
+        "load_average_1_5_15_min": list(os.getloadavg()),
+        "cpu_count": os.cpu_count(),
         "rows": rows,
         "growth_exponent_loop_1000_5000": fit_exponent([r["n"] for r in big],
                                                        [r["loop_s_per_step"] for r in big]),

@@ -202,10 +202,49 @@ def consensus_accel(
     return -np.asarray(m @ x)
 
 
+@dataclass(frozen=True)
+class PairSet:
+    """Candidate pairs with their signed incidence matrices (built once per neighbour search).
+
+    ``rel = diff @ pos`` gives ``q_i - q_j`` for every pair in one sparse product, and
+    ``scatter @ f`` adds ``f_k`` to drone i and subtracts it from drone j, so the per-step work
+    is a handful of array operations whatever the number of pairs.
+
+    Attributes
+    ----------
+    pairs
+        ``(K, 2)`` int ``(i, j)``.
+    diff
+        ``(K, N)`` sparse, +1 at ``(k, i)``, -1 at ``(k, j)``.
+    scatter
+        ``(N, K)`` sparse, ``diff^T``.
+    touch
+        ``(N, K)`` sparse, ``|diff^T|`` (counts pairs per drone).
+    """
+
+    pairs: np.ndarray
+    diff: sp.csr_matrix
+    scatter: sp.csr_matrix
+    touch: sp.csr_matrix
+
+    @classmethod
+    def build(cls, pairs: np.ndarray, n: int) -> PairSet:
+        """Incidence matrices of ``(K, 2)`` pairs among ``n`` drones."""
+        pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        k = pr.shape[0]
+        rows = np.repeat(np.arange(k), 2)
+        cols = pr.reshape(-1)
+        vals = np.tile([1.0, -1.0], k)
+        diff = sp.csr_matrix((vals, (rows, cols)), shape=(k, n))
+        scatter = sp.csr_matrix(diff.T)
+        touch = abs(scatter).tocsr()
+        return cls(pr, diff, scatter, touch)
+
+
 def pair_forces(
     pos_enu_m: np.ndarray,
     vel_enu_m_s: np.ndarray,
-    pairs: np.ndarray,
+    pairs: np.ndarray | PairSet,
     av: AvoidanceParams,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Repulsion and tangential accelerations of the pairs closer than ``d``.
@@ -215,7 +254,8 @@ def pair_forces(
     pos_enu_m, vel_enu_m_s
         ``(N, 3)`` state, ENU.
     pairs
-        ``(P, 2)`` int candidate pairs ``(i, j)``; those with ``rho >= d`` are ignored.
+        ``(P, 2)`` int candidate pairs ``(i, j)`` or a :class:`PairSet`; pairs with
+        ``rho >= d`` do not act.
     av
         Avoidance parameters.
 
@@ -224,43 +264,33 @@ def pair_forces(
     repulsion, tangential : numpy.ndarray
         ``(N, 3)`` m/s^2 each.
     in_range
-        ``(K, 2)`` the pairs that acted.
+        ``(P,)`` bool: which candidate pairs acted.
     """
     n = pos_enu_m.shape[0]
-    rep: np.ndarray = np.zeros((n, 3))
-    tan: np.ndarray = np.zeros((n, 3))
-    if pairs.size == 0:
-        return rep, tan, pairs.reshape(0, 2)
-    i, j = pairs[:, 0], pairs[:, 1]
-    # np.take is several times faster than fancy indexing for row gathers
-    r = np.take(pos_enu_m, i, axis=0)
-    r -= np.take(pos_enu_m, j, axis=0)
-    rho2 = np.square(r) @ _ONES3  # faster than einsum for (K, 3)
-    keep = rho2 < av.d * av.d
-    if not keep.all():
-        idx = np.flatnonzero(keep)
-        if idx.size == 0:
-            return rep, tan, pairs[:0]
-        i, j = np.take(i, idx), np.take(j, idx)
-        r, rho2 = np.take(r, idx, axis=0), np.take(rho2, idx)
+    ps = pairs if isinstance(pairs, PairSet) else PairSet.build(pairs, n)
+    if ps.pairs.shape[0] == 0:
+        z = np.zeros((n, 3))
+        return z, z.copy(), np.zeros(0, dtype=bool)
+    r = np.asarray(ps.diff @ pos_enu_m)  # (K, 3) q_i - q_j
+    rho2 = np.square(r) @ _ONES3
+    inr = rho2 < av.d * av.d
+    if float(rho2.min()) < 1e-18:  # coincident drones: a fixed, antisymmetric direction
+        co = np.flatnonzero(rho2 < 1e-18)
+        i, j = ps.pairs[co, 0], ps.pairs[co, 1]
+        ang = _GOLDEN * (i * 7919 + j).astype(float)
+        r[co] = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1) * 1e-9
+        rho2 = np.where(rho2 < 1e-18, 1e-18, rho2)
     rho = np.sqrt(rho2)
-    coincident = rho < 1e-9
-    if coincident.any():
-        ang = _GOLDEN * (i[coincident] * 7919 + j[coincident]).astype(float)
-        r = r.copy()
-        r[coincident] = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1) * 1e-9
-        rho = np.where(coincident, 1e-9, rho)
     gap = np.maximum(rho, av.rho_min + av.floor_m) - av.rho_min
-    scale = av.b / (rho * gap * gap)
-    f = np.ascontiguousarray((r * scale[:, None]).T)  # (3, K)
-    for ax in range(3):
-        rep[:, ax] = np.bincount(i, f[ax], n) - np.bincount(j, f[ax], n)
+    scale = np.where(inr, av.b / (rho * gap * gap), 0.0)
+    rep = np.asarray(ps.scatter @ (r * scale[:, None]))
+    tan = np.zeros((n, 3))
     if av.delta != 0.0:
-        w = av.delta * np.bincount(np.concatenate([i, j]), minlength=n)
+        w = av.delta * (ps.touch @ inr.astype(float))
         # delta (v_i x z_hat) = delta [v_y, -v_x, 0], once per pair in range
         tan[:, 0] = w * vel_enu_m_s[:, 1]
         tan[:, 1] = -w * vel_enu_m_s[:, 0]
-    return rep, tan, np.stack([i, j], axis=1)
+    return rep, tan, inr
 
 
 def _sat_rows(
@@ -269,35 +299,30 @@ def _sat_rows(
     """Saturate rows: horizontal norm <= h_max, |z| <= v_max, then total norm <= tot_max.
 
     Returns the result (``x`` itself when nothing exceeds) and whether anything changed.
+    Limits may be ``inf``.
     """
-    out = x
-    changed = False
     xy2 = x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1]
-    if math.isfinite(h_max):
-        over = np.flatnonzero(xy2 > h_max * h_max)
-        if over.size:
-            out = out.copy()
-            changed = True
-            s = h_max / np.sqrt(xy2[over])
-            out[over, 0] *= s
-            out[over, 1] *= s
-            xy2[over] = h_max * h_max
-    if math.isfinite(v_max):
-        over = np.flatnonzero(np.abs(out[:, 2]) > v_max)
-        if over.size:
-            if not changed:
-                out = out.copy()
-                changed = True
-            out[over, 2] = np.clip(out[over, 2], -v_max, v_max)
-    if math.isfinite(tot_max):
-        n2 = xy2 + out[:, 2] * out[:, 2]
-        over = np.flatnonzero(n2 > tot_max * tot_max)
-        if over.size:
-            if not changed:
-                out = out.copy()
-                changed = True
-            out[over] *= (tot_max / np.sqrt(n2[over]))[:, None]
-    return out, changed
+    z = x[:, 2]
+    n2 = xy2 + z * z
+    if (
+        float(xy2.max(initial=0.0)) <= h_max * h_max
+        and float(np.abs(z).max(initial=0.0)) <= v_max
+        and float(n2.max(initial=0.0)) <= tot_max * tot_max
+    ):
+        return x, False  # the common case: one pass, no copy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sh = np.minimum(1.0, h_max / np.sqrt(xy2))  # inf / 0 -> 1 (h_max finite: inf -> 1)
+        sh[~np.isfinite(sh)] = 1.0
+        zc = np.clip(z, -v_max, v_max)
+        n2c = sh * sh * xy2 + zc * zc
+        st = np.minimum(1.0, tot_max / np.sqrt(n2c))
+        st[~np.isfinite(st)] = 1.0
+    out = np.empty_like(x)
+    f = sh * st
+    out[:, 0] = x[:, 0] * f
+    out[:, 1] = x[:, 1] * f
+    out[:, 2] = zc * st
+    return out, True
 
 
 def saturate(
@@ -358,8 +383,9 @@ class LawTerms:
         After saturation: what is commanded.
     vel_cmd
         Velocity setpoint, m/s.
-    pairs_in_range
-        ``(K, 2)`` pairs closer than d.
+    candidates
+        ``(P, 2)`` candidate pairs (Verlet list) and ``in_range`` ``(P,)`` bool which acted;
+        ``pairs_in_range`` is the ``(K, 2)`` pairs closer than d.
     saturated
         ``(N,)`` bool, the command was changed by the limits (computed only with the integral
         term, else ``None``).
@@ -374,9 +400,15 @@ class LawTerms:
     raw: np.ndarray
     accel: np.ndarray
     vel_cmd: np.ndarray
-    pairs_in_range: np.ndarray
+    candidates: np.ndarray
+    in_range: np.ndarray
     saturated: np.ndarray | None
     reference_m: np.ndarray
+
+    @property
+    def pairs_in_range(self) -> np.ndarray:
+        """``(K, 2)`` the pairs closer than d at this tick."""
+        return self.candidates[self.in_range]
 
     @property
     def avoidance(self) -> np.ndarray:
@@ -394,7 +426,7 @@ def evaluate_law(
     dt_s: float,
     *,
     m: sp.spmatrix | None = None,
-    pairs: np.ndarray | None = None,
+    pairs: np.ndarray | PairSet | None = None,
     integral_m_s: np.ndarray | None = None,
 ) -> LawTerms:
     """Evaluate the whole law once (pure function).
@@ -426,16 +458,19 @@ def evaluate_law(
     if av.enabled:
         if pairs is None:
             pairs = cKDTree(pos_enu_m).query_pairs(av.d, output_type="ndarray")
-        rep, tan, in_range = pair_forces(pos_enu_m, vel_enu_m_s, pairs, av)
+        ps = pairs if isinstance(pairs, PairSet) else PairSet.build(pairs, pos_enu_m.shape[0])
+        rep, tan, in_range = pair_forces(pos_enu_m, vel_enu_m_s, ps, av)
+        cands = ps.pairs
     else:
         rep = tan = np.zeros_like(u_c)
-        in_range = np.zeros((0, 2), dtype=np.int64)
+        in_range = np.zeros(0, dtype=bool)
+        cands = np.zeros((0, 2), dtype=np.int64)
     raw = u_c + ff + rep + tan
     acc, v_cmd = saturate(raw, vel_enu_m_s, dt_s, params.limits)
     sat = None
     if params.k3 is not None:  # needed for conditional integration only
         sat = np.any(np.abs(acc - raw) > 1e-12 * (1.0 + np.abs(raw)), axis=1)
-    return LawTerms(u_c, ff, rep, tan, raw, acc, v_cmd, in_range, sat, h_m)
+    return LawTerms(u_c, ff, rep, tan, raw, acc, v_cmd, cands, in_range, sat, h_m)
 
 
 class FormationController:
@@ -502,7 +537,7 @@ class FormationController:
         """Forget the integral state, the pair list and the active-mask cache."""
         n = self.params.n
         self._z = np.zeros((n, 3))
-        self._pairs: np.ndarray | None = None
+        self._pairs: PairSet | None = None
         self._pairs_pos: np.ndarray | None = None
         self._mask_key: bytes | None = None
         self._m_masked: sp.csr_matrix = self._m_full
@@ -518,25 +553,26 @@ class FormationController:
             gain_report=self.gain_report,
         )
 
-    def _candidate_pairs(self, pos: np.ndarray, finite: np.ndarray) -> np.ndarray:
+    def _candidate_pairs(self, pos: np.ndarray, finite: np.ndarray) -> PairSet:
         av = self.params.avoidance
         skin = self.params.skin_m
-        if self._pairs is not None and self._pairs_pos is not None:
+        all_finite = bool(finite.all())
+        if all_finite and self._pairs is not None and self._pairs_pos is not None:
             moved = pos - self._pairs_pos
-            if np.all(finite) and float((np.square(moved) @ _ONES3).max(initial=0.0)) <= (
-                0.5 * skin
-            ) ** 2:
+            if float((np.square(moved) @ _ONES3).max(initial=0.0)) <= (0.5 * skin) ** 2:
                 return self._pairs
-        if np.all(finite):
+        n = pos.shape[0]
+        if all_finite:
             pairs = cKDTree(pos).query_pairs(av.d + skin, output_type="ndarray")
-            self._pairs, self._pairs_pos = pairs, pos.copy()
+            self._pairs, self._pairs_pos = PairSet.build(pairs, n), pos.copy()
+            ps = self._pairs
         else:  # lost positions cannot be obstacles; no caching while any is missing
             idx = np.nonzero(finite)[0]
             sub = cKDTree(pos[idx]).query_pairs(av.d, output_type="ndarray")
-            pairs = idx[sub] if sub.size else sub.reshape(0, 2)
+            ps = PairSet.build(idx[sub] if sub.size else sub.reshape(0, 2), n)
             self._pairs = self._pairs_pos = None
         self.pair_rebuilds += 1
-        return pairs
+        return ps
 
     def step(
         self,

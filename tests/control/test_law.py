@@ -87,7 +87,7 @@ def test_repulsion_by_hand_and_switching() -> None:
     assert rep[0] == pytest.approx([-10.0, 0, 0])
     assert rep[1] == pytest.approx([10.0, 0, 0])
     assert np.array_equal(rep[2], [0, 0, 0])
-    assert pr.tolist() == [[0, 1]]
+    assert pr.tolist() == [True, False, False]
     # rho = 1.5 in 3D: 10 / 0.25 = 40 along the unit vector
     q = np.array([[0.0, 0.0, 0.0], [0.0, 0.9, 1.2]])
     rep, _, _ = pair_forces(q, _zeros(2), np.array([[0, 1]]), av)
@@ -119,7 +119,7 @@ def test_tangential_term_by_hand() -> None:
     vel = np.array([[1.0, 2.0, 7.0], [0.0, -1.0, 0.0], [3.0, 0.0, 0.0]])
     _, tan, pr = pair_forces(pos, vel, np.array([[0, 1], [0, 2], [1, 2]]), av)
     # the paper's delta [v_y, -v_x], once per pair in range (drone 1 has 2, drone 2 and 3 one)
-    assert len(pr) == 2
+    assert pr.tolist() == [True, True, False]
     assert tan[0] == pytest.approx(2 * 0.5 * np.array([2.0, -1.0, 0.0]))
     assert tan[1] == pytest.approx(0.5 * np.array([-1.0, 0.0, 0.0]))
     assert tan[2] == pytest.approx(0.5 * np.array([0.0, -3.0, 0.0]))
