@@ -107,6 +107,9 @@ class FlyConfig:
     command_timeout_s: float = 1.0
     command_retries: int = 3
     start_tolerance_m: float = 0.6
+    anchoring: bool | None = True
+    """Anchor the formation to the show's absolute reference (DESIGN: default on for fly, so
+    the formation stands where the audience is; None: as the show file says)."""
     confirm: Callable[[str], bool] | None = None
     echo: Callable[[str], None] = print
 
@@ -695,7 +698,10 @@ class Flight:
                         continue
                     if st.stream_before_offboard_s > 0 and not np.isfinite(stream_since[k]):
                         stream_since[k] = now
-                    if now - stream_since[k] < st.stream_before_offboard_s:
+                    if (
+                        st.stream_before_offboard_s > 0
+                        and now - stream_since[k] < st.stream_before_offboard_s
+                    ):
                         continue
                     self.phase[k] = ARMING
                 if self.phase[k] == ARMING:
@@ -1076,7 +1082,9 @@ class Flight:
         self._wait_positions(self.keys, need_local=True)
         from showctl.control import FormationController
 
-        controller = FormationController.from_show(self.show, dt_s=self.dt)
+        controller = FormationController.from_show(
+            self.show, anchoring=cfg.anchoring, dt_s=self.dt
+        )
         self.live_checks()
         if not cfg.yes:
             ask = cfg.confirm

@@ -67,17 +67,22 @@ def fly_cmd(
     json_out: Annotated[
         Path | None, typer.Option("--json", metavar="OUT", help="Write the report as JSON.")
     ] = None,
-    sitl: Annotated[
-        str | None,
-        typer.Option(
-            "--sitl",
+    sitl_count: Annotated[
+        list[str] | None,
+        typer.Argument(
             metavar="[N]",
-            is_flag=False,
-            flag_value="0",
-            help="Start the built-in emulator on free loopback ports with the show's vehicles "
-            "(or N) and fly against it.",
+            help="With --sitl: the number of emulated vehicles (default: the show's drones).",
+            show_default=False,
         ),
     ] = None,
+    sitl_flag: Annotated[
+        bool,
+        typer.Option(
+            "--sitl",
+            help="Start the built-in emulator on free loopback ports with the show's vehicles "
+            "(or N, written after --sitl) and fly against it.",
+        ),
+    ] = False,
     backend: Annotated[
         str, typer.Option("--backend", help="pymavlink (default) or mavsdk (PX4 only).")
     ] = "pymavlink",
@@ -98,6 +103,21 @@ def fly_cmd(
         )
     if backend not in ("pymavlink", "mavsdk"):
         raise UsageError(f"bad --backend {backend!r}: expected pymavlink or mavsdk")
+    # ``--sitl [N]``: typer has no optional-value options, so N arrives as a second positional
+    sitl = "0" if sitl_flag else None
+    extra = list(sitl_count or [])
+    if extra and sitl is None:
+        raise UsageError(f"unexpected argument {extra[0]!r} (a vehicle count goes with --sitl)")
+    if len(extra) > 1:
+        raise UsageError(f"unexpected arguments {' '.join(extra[1:])!r}")
+    if extra:
+        sitl = extra[0]
+    count = 0
+    if sitl is not None:
+        try:
+            count = int(sitl)
+        except ValueError:
+            raise UsageError(f"bad --sitl {sitl!r}: expected a vehicle count") from None
     show = load_show(show_path)
     udp_specs = list(udp or [])
     tcp_specs = list(tcp or [])
@@ -105,12 +125,6 @@ def fly_cmd(
         raise UsageError("--sitl starts its own vehicles: give it without --udp/--tcp")
     if sitl is None and not udp_specs and not tcp_specs:
         raise UsageError("no vehicles: give --udp SPEC, --tcp HOST:PORT[,...] or --sitl")
-    count = 0
-    if sitl is not None:
-        try:
-            count = int(sitl)
-        except ValueError:
-            raise UsageError(f"bad --sitl {sitl!r}: expected a vehicle count") from None
     config = FlyConfig(
         rate_hz=rate,
         setpoint=setpoint,

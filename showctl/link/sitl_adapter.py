@@ -1,0 +1,95 @@
+"""``fly --sitl``: start the built-in emulator (``sitl``) with a show's vehicles on loopback.
+
+The emulator is a separate program as far as fly is concerned: fly talks to it over UDP exactly as
+to PX4 SITL (one port per vehicle) and uses nothing else from it. This module only places the
+emulated vehicles on the show's start slots (world ENU about the show origin) and returns the
+``--udp`` spec to listen on.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from showctl.errors import UsageError
+from showctl.frames import show_to_world
+
+DEFAULT_HOME = (47.397742, 8.545594, 488.0)
+"""Where emulated vehicles stand when the show has no origin (PX4 SITL's default home)."""
+
+
+def emulator_config(
+    show: Any,
+    *,
+    count: int = 0,
+    flavor: str = "px4",
+    signing_key: str | None = None,
+    base_port: int | None = None,
+    **extra: Any,
+) -> Any:
+    """An ``sitl.EmulatorConfig`` with the show's vehicles on their start slots.
+
+    Parameters
+    ----------
+    show
+        The loaded show.
+    count
+        Number of vehicles (0: the show's drone count). More than the show's drones: the extra
+        ones stand in a row 10 m south of the slots.
+    flavor
+        ``px4`` or ``ardupilot``.
+    signing_key
+        Hex signing key for the emulated vehicles, or None.
+    base_port
+        First UDP port (vehicle i sends to base_port + i); None: a free block.
+    extra
+        Other ``EmulatorConfig`` fields (faults, speedup, truth_path, ...).
+    """
+    from sitl import EmulatorConfig, free_udp_ports
+
+    n = int(count) or int(show.n)
+    if n < show.n:
+        raise UsageError(f"--sitl {n}: the show has {show.n} drones; give at least that many")
+    slots = np.asarray(show.initial_enu_m, dtype=float).copy()
+    slots[:, 2] = 0.0
+    if n > show.n:
+        k = np.arange(n - show.n)
+        extra_rows = np.stack(
+            [slots[:, 0].min() + 5.0 * k, np.full(len(k), slots[:, 1].min() - 10.0),
+             np.zeros(len(k))], axis=1,
+        )
+        slots = np.vstack([slots, extra_rows])
+    origin = show.origin
+    heading = origin.heading_deg if origin is not None else 0.0
+    home = (origin.lat_deg, origin.lon_deg, origin.alt_m) if origin is not None else DEFAULT_HOME
+    start_world = show_to_world(slots, heading)
+    key = bytes.fromhex(signing_key) if signing_key else None
+    if base_port is None:
+        base_port = free_udp_ports(n)[0]
+    return EmulatorConfig(
+        n_vehicles=n,
+        flavor=flavor,
+        base_port=base_port,
+        home=home,
+        start_enu_m=start_world,
+        signing_key=key,
+        **extra,
+    )
+
+
+@contextlib.contextmanager
+def start_emulator(
+    show: Any, *, count: int = 0, flavor: str = "px4", signing_key: str | None = None,
+    **extra: Any,
+) -> Iterator[list[str]]:
+    """Run the emulator for the show; yields the ``--udp`` specs (loopback) to fly against."""
+    from sitl import Emulator
+
+    cfg = emulator_config(show, count=count, flavor=flavor, signing_key=signing_key, **extra)
+    emu = Emulator(cfg)
+    ports = emu.ports
+    with emu:
+        yield [f"{cfg.host}:{ports[0]}-{ports[-1]}"]

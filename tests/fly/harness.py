@@ -1,0 +1,93 @@
+"""Fly a show against the in-process emulator on loopback and collect the emulator's truth."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from showctl.fly import AbortSignal, Flight, FlyConfig, open_fleet
+from showctl.link.sitl_adapter import emulator_config
+from showctl.show import load_show
+
+DATA = Path(__file__).parent / "data"
+
+
+@dataclass
+class FlyRun:
+    """A finished (or refused) flight: the report or the error, and the emulator's truth."""
+
+    report: dict[str, Any] | None
+    error: BaseException | None
+    truth: dict[str, Any]
+    events: list[str] = field(default_factory=list)
+    final: dict[str, Any] = field(default_factory=dict)
+
+
+def min_true_distance(truth: dict[str, Any], skip: tuple[int, ...] = ()) -> float:
+    """Smallest distance between two airborne vehicles in the truth history, m."""
+    pos = np.asarray(truth["pos_enu_m"], float)
+    landed = np.asarray(truth["landed"], bool)
+    best = np.inf
+    for k in range(pos.shape[0]):
+        air = ~landed[k]
+        p = pos[k][air]
+        if len(p) < 2:
+            continue
+        d = np.linalg.norm(p[:, None] - p[None, :], axis=2)
+        d[np.diag_indices(len(p))] = np.inf
+        best = min(best, float(d.min()))
+    return best
+
+
+def fly_sitl(
+    show_file: str | Path,
+    *,
+    flavor: str = "px4",
+    count: int = 0,
+    config: FlyConfig | None = None,
+    fleet_flavor: str = "auto",
+    signing_key_vehicles: str | None = None,
+    signing_key_fly: str | None = None,
+    during: Any = None,
+    log_dir: Path | None = None,
+    **emu: Any,
+) -> FlyRun:
+    """Start the emulator for ``show_file``, fly it, stop, return report/error + truth.
+
+    ``during(emulator, flight)`` runs in a thread once the flight starts (fault injection).
+    """
+    from sitl import Emulator
+
+    show = load_show(show_file)
+    cfg = emulator_config(show, count=count, flavor=flavor, signing_key=signing_key_vehicles,
+                          **emu)
+    events: list[str] = []
+    fc = config or FlyConfig()
+    fc.yes = True
+    fc.echo = events.append
+    fc.log_dir = log_dir
+    report = error = None
+    with Emulator(cfg) as emulator:
+        ports = emulator.ports
+        fleet = open_fleet(udp=[f"127.0.0.1:{ports[0]}-{ports[-1]}"],
+                           signing_key=signing_key_fly, flavor=fleet_flavor, log_dir=log_dir)
+        flight = Flight(show, fleet, fc, AbortSignal())
+        th = None
+        if during is not None:
+            th = threading.Thread(target=during, args=(emulator, flight), daemon=True)
+            th.start()
+        try:
+            report = flight.run()
+        except Exception as exc:  # noqa: BLE001 - tests inspect it
+            error = exc
+        finally:
+            fleet.close()
+            if th is not None:
+                th.join(30)
+        final = emulator.snapshot()
+        truth = emulator.truth()
+    return FlyRun(report, error, truth, events, final)
