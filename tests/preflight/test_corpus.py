@@ -1,4 +1,4 @@
-"""Each unsafe show of the corpus trips exactly its intended check, with the right drones and time."""
+"""Each unsafe show of the corpus trips exactly its intended check, right drones and time."""
 
 from __future__ import annotations
 

@@ -102,11 +102,10 @@ def test_thresholds_come_from_the_show() -> None:
 @pytest.mark.timeout(60)
 def test_live_checks_against_the_emulator() -> None:
     """The real emulator over UDP: no GPS fix, low battery, off its slot, silent vehicle."""
-    from sitl import Emulator
-    from sitl.faults import FaultConfig
-
     from showctl.cli.preflight_cmds import gather_statuses
     from showctl.link.sitl_adapter import emulator_config
+    from sitl import Emulator
+    from sitl.faults import FaultConfig
 
     show = _show(drones=[{"id": i + 1, "sysid": i + 1} for i in range(4)])
     faults = FaultConfig(gps_loss_at_s={0: 0.0}, battery_failsafe_at_s={1: 0.0},

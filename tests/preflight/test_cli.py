@@ -1,0 +1,79 @@
+"""``showctl preflight``: exit codes, table, JSON (atomic), Monte Carlo options."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from showctl.cli import app
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.timeout(60)
+def test_safe_show_exits_0_with_json(tmp_path: Path) -> None:
+    out = tmp_path / "pf.json"
+    r = CliRunner().invoke(app, ["preflight", str(ROOT / "shows" / "paper_triangle.yaml"),
+                                 "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "PASS" in r.output
+    data = json.loads(out.read_text())
+    assert data["passed"] is True and data["findings"] == []
+    assert "min_distance" in data["checks"] and "sim_collision" in data["checks"]
+    assert data["figures"]["min_distance_m"] == pytest.approx(10.0, abs=1e-3)
+    assert [p.name for p in tmp_path.iterdir()] == ["pf.json"]  # no temporary left behind
+
+
+@pytest.mark.timeout(60)
+def test_unsafe_show_exits_1_with_table_and_json(tmp_path: Path) -> None:
+    out = tmp_path / "pf.json"
+    r = CliRunner().invoke(app, ["preflight", str(DATA / "close_pass_between_samples.yaml"),
+                                 "--json", str(out), "--no-sim"])
+    assert r.exit_code == 1, r.output
+    head = next(line for line in r.output.splitlines() if line.startswith("check"))
+    for col in ("check", "drones", "t (s)", "value", "limit", "message"):
+        assert col in head
+    row = next(line for line in r.output.splitlines() if line.startswith("min_distance"))
+    assert "1, 2" in row and "15.125" in row and "0.3 m" in row and "0.5 m" in row
+    data = json.loads(out.read_text())
+    assert data["passed"] is False and data["failed"] == ["min_distance"]
+    f = data["findings"][0]
+    assert f["check"] == "min_distance" and f["drones"] == [1, 2]
+    assert f["t_s"] == pytest.approx(15.125, abs=1e-3)
+    assert f["value"] == pytest.approx(0.3, abs=1e-3) and f["limit"] == 0.5
+    assert f["unit"] == "m" and f["message"]
+
+
+@pytest.mark.timeout(60)
+def test_bad_input_exits_2(tmp_path: Path) -> None:
+    r = CliRunner().invoke(app, ["preflight", str(tmp_path / "missing.yaml")])
+    assert r.exit_code == 2
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("version: 1\ndrones: 2\nformations: []\nduration_s: 5\n")
+    r = CliRunner().invoke(app, ["preflight", str(bad)])
+    assert r.exit_code == 2
+    assert "Traceback" not in r.output
+    r = CliRunner().invoke(app, ["preflight", str(ROOT / "shows" / "paper_triangle.yaml"),
+                                 "--flavor", "dji"])
+    assert r.exit_code == 2
+
+
+@pytest.mark.timeout(120)
+def test_trials_report_the_worst_trial(tmp_path: Path) -> None:
+    out = tmp_path / "pf.json"
+    args = ["preflight", str(ROOT / "shows" / "paper_triangle.yaml"), "--trials", "3",
+            "--seed", "5", "--json", str(out)]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code in (0, 1), r.output
+    mc = json.loads(out.read_text())["figures"]["monte_carlo"]
+    assert mc["trials"] == 3 and mc["seed"] == 5
+    for key in ("min_distance_m", "collisions", "max_horizontal_speed_m_s", "max_accel_m_s2"):
+        assert 0 <= mc["worst"][key]["trial"] < 3
+    first = mc["worst"]
+    r2 = CliRunner().invoke(app, args)
+    assert json.loads(out.read_text())["figures"]["monte_carlo"]["worst"] == first  # seeded
+    assert r2.exit_code == r.exit_code
