@@ -6,6 +6,7 @@ file are reported together (up to ``MAX_ERRORS``), sorted by line, in one ``Show
 
 from __future__ import annotations
 
+import copy
 import difflib
 import os
 import reprlib
@@ -97,20 +98,20 @@ class _Errors:
     def __init__(self, fname: str, doc: LinedDocument | None) -> None:
         self.fname = fname
         self.doc = doc
-        self.items: list[tuple[int, str]] = []
+        self.items: list[tuple[int, str, Path]] = []
 
     def add(self, path: Path, message: str, *, key: bool = False) -> None:
         line = 0
         if self.doc is not None:
             line = self.doc.key_line(path) if key else self.doc.line_of(path)
-        self.items.append((line, f"{_fmt_path(path)}: {message}"))
+        self.items.append((line, f"{_fmt_path(path)}: {message}", tuple(path)))
 
     def raise_if_any(self) -> None:
         if not self.items:
             return
         seen: set[tuple[int, str]] = set()
         lines: list[str] = []
-        for line, msg in sorted(self.items, key=lambda x: x[0]):
+        for line, msg, _path in sorted(self.items, key=lambda x: x[0]):
             if (line, msg) in seen:
                 continue
             seen.add((line, msg))
@@ -144,8 +145,12 @@ def read_show_text(path: str | os.PathLike[str]) -> str:
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
         raise ShowFileError(
-            [f"{fname}: byte {exc.start} is not UTF-8: expected a UTF-8 text YAML show file"]
+            [
+                f"{fname}:{line}: byte {exc.start} ({data[exc.start]:#04x}) is not UTF-8: "
+                "expected a UTF-8 text YAML show file"
+            ]
         ) from None
 
 
@@ -190,6 +195,9 @@ def _yaml_message(fname: str, exc: yaml.MarkedYAMLError) -> str:
     context = (exc.context or "").strip()
     text = problem or context or "invalid YAML"
     if problem and context:
+        cm = exc.context_mark
+        if cm is not None and mark is not None and cm.line != mark.line:
+            context += f" started on line {cm.line + 1}"
         text = f"{problem} ({context})"
     if isinstance(exc, yaml.constructor.ConstructorError):
         if "constructor for the tag" in problem:
@@ -300,6 +308,10 @@ def _prune_unions(items: list[_PErr]) -> list[_PErr]:
     return out
 
 
+def _num(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def _expect(err: dict[str, Any]) -> str:
     t = err["type"]
     ctx = err.get("ctx") or {}
@@ -324,10 +336,10 @@ def _expect(err: dict[str, Any]) -> str:
         "dict_type": lambda: "expected a mapping" + got,
         "model_type": lambda: "expected a mapping" + got,
         "model_attributes_type": lambda: "expected a mapping" + got,
-        "greater_than": lambda: f"expected a number > {ctx.get('gt')}" + got,
-        "greater_than_equal": lambda: f"expected a number >= {ctx.get('ge')}" + got,
-        "less_than": lambda: f"expected a number < {ctx.get('lt')}" + got,
-        "less_than_equal": lambda: f"expected a number <= {ctx.get('le')}" + got,
+        "greater_than": lambda: f"expected a number > {_num(ctx.get('gt'))}" + got,
+        "greater_than_equal": lambda: f"expected a number >= {_num(ctx.get('ge'))}" + got,
+        "less_than": lambda: f"expected a number < {_num(ctx.get('lt'))}" + got,
+        "less_than_equal": lambda: f"expected a number <= {_num(ctx.get('le'))}" + got,
         "literal_error": lambda: f"expected one of {ctx.get('expected')}" + got,
         "too_short": lambda: f"expected at least {ctx.get('min_length')} item(s)" + got,
         "too_long": lambda: f"expected at most {ctx.get('max_length')} item(s)",
@@ -469,21 +481,109 @@ def _validate(data: Any, fname: str, doc: LinedDocument | None) -> Show:
                 key=True,
             )
     if not isinstance(data, dict):
-        kind = type(data).__name__
+        kind = {list: "a list", str: "a string", int: "an integer", float: "a number"}.get(
+            type(data), type(data).__name__
+        )
+        line = doc.line_of(()) if doc is not None else 1
         raise ShowFileError(
-            [f"{fname}:1: expected a mapping (a show) at the top level, got {kind}"]
+            [f"{fname}:{line}: expected a mapping (a show) at the top level, got {kind}"]
         )
     try:
         m = S.ShowFile.model_validate(data)
     except pydantic.ValidationError as exc:
         _pydantic_errors(exc, data, errs)
+        _cross_check_repaired(data, fname, errs)
         errs.raise_if_any()
         raise  # pragma: no cover - an error always yields a message
-    errs.raise_if_any()  # duplicate keys
     show = _build(m, data, fname, errs)
     errs.raise_if_any()
     assert show is not None
     return show
+
+
+# cross checks at a path that also read these other parts of the show
+_DEPENDS: dict[Path, tuple[Path, ...]] = {
+    ("graph",): (("controller", "anchoring"), ("formations",), ("drones",)),
+    ("safety", "geofence"): (("origin",),),
+    ("initial",): (("drones",),),
+    ("motions",): (("duration_s",),),
+    ("lights",): (("duration_s",),),
+}
+
+
+def _overlap(a: Path, b: Path) -> bool:
+    """Whether one path lies inside the other (or they are equal)."""
+    k = min(len(a), len(b))
+    return a[:k] == b[:k]
+
+
+def _key_cut(path: Path) -> Path:
+    """The longest prefix of ``path`` that ends in a mapping key (what can be deleted)."""
+    for i in range(len(path), 0, -1):
+        if isinstance(path[i - 1], str):
+            return path[:i]
+    return ()
+
+
+def _delete(data: Any, path: Path) -> None:
+    cur = data
+    for el in path[:-1]:
+        cur = cur[el]
+    if isinstance(cur, dict):
+        cur.pop(path[-1], None)
+
+
+def _cross_check_repaired(data: dict[str, Any], fname: str, errs: _Errors) -> None:
+    """Also report the cross-check errors of a file whose schema check failed.
+
+    Deletes each failing key (or the nearest enclosing optional key) from a copy until the schema
+    accepts it (a wrong ``version`` is set to 1 instead), runs the cross checks on that, and keeps
+    only their errors whose top-level section lost nothing and that depend on nothing deleted
+    (unknown keys do not count: they mean nothing). Gives up when a required top-level key would
+    have to go.
+    """
+    work = copy.deepcopy(data)
+    removed: list[Path] = []
+    for _ in range(25):
+        try:
+            m = S.ShowFile.model_validate(work)
+            break
+        except pydantic.ValidationError as exc:
+            cuts: set[Path] = set()
+            found = []
+            for e in exc.errors():
+                path, tags = _walk_loc(work, tuple(e["loc"]), e["type"])
+                found.append(_PErr(path, tags, dict(e)))
+            unknown: set[Path] = set()
+            for pe in _prune_unions(found):
+                if pe.path == ("version",):
+                    work["version"] = 1  # nothing else depends on it
+                    continue
+                path = pe.path[:-1] if pe.err["type"] == "missing" else pe.path
+                cut = _key_cut(path)
+                if not cut:
+                    return
+                cuts.add(cut)
+                if pe.err["type"] == "extra_forbidden":
+                    unknown.add(cut)  # an unknown key means nothing: deleting it changes nothing
+            for cut in sorted(cuts, key=len, reverse=True):
+                _delete(work, cut)
+                if cut not in unknown:
+                    removed.append(cut)
+    else:
+        return
+    cross = _Errors(fname, errs.doc)
+    try:
+        _build(m, work, fname, cross)
+    except Exception:  # pragma: no cover - the repaired copy is only a best effort
+        return
+    for line, msg, path in cross.items:
+        # an error depends on its own section (graph.edges on graph.kind) and on _DEPENDS
+        deps = [path[:1]] + [
+            d for key, ds in _DEPENDS.items() if path[: len(key)] == key for d in ds
+        ]
+        if not any(_overlap(r, d) for r in removed for d in deps):
+            errs.items.append((line, msg, path))
 
 
 def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Show | None:
@@ -818,6 +918,7 @@ def _lights(m: S.ShowFile, n: int, errs: _Errors) -> Lights | None:
         return None
     times = [lk.t for lk in m.lights]
     ok = _increasing(times, ("lights",), errs, m.duration_s, "light")
+    ordered = ok
     keys = []
     for i, lk in enumerate(m.lights):
         p: Path = ("lights", i, "rgb")
@@ -834,7 +935,7 @@ def _lights(m: S.ShowFile, n: int, errs: _Errors) -> Lights | None:
         else:
             keys.append(np.broadcast_to(np.asarray(rows, dtype=float), (n, 3)))
         prev = times[i - 1] if i else 0.0
-        if lk.fade_s > lk.t - prev + 1e-12:
+        if ordered and lk.fade_s > lk.t - prev + 1e-12:
             errs.add(
                 ("lights", i, "fade_s"),
                 f"expected fade_s <= {lk.t - prev:g} (time since the previous colour), "
