@@ -1,0 +1,117 @@
+"""Benchmark of ``showctl preflight``'s static checks (prints JSON; not a test).
+
+A 1000-drone, 10-minute show: a 10 x 10 x 10 grid (4 m) that expands to 6 m, turns by 60 degrees,
+comes back, and so on (keyframes every 60 s, 20 s holds, min-jerk moves), with a ramped vertical
+wave on top (phase along x). Target: the static checks (plan + reference) in under 30 s on this
+machine. Memory: peak traced allocation (tracemalloc) of the reference checks for several N on a
+shorter show, and its growth exponent against N (1 = linear).
+
+Run: ``python benchmarks/bench_preflight.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+import tracemalloc
+from typing import Any
+
+import numpy as np
+
+from showctl.preflight import reference_checks, static_checks
+from showctl.show import load_show_dict
+
+
+def grid_show(side: int, duration_s: float, spacing_m: float = 4.0) -> Any:
+    """A side^3-drone grid show of ``duration_s`` seconds (see the module docstring)."""
+    ax = (np.arange(side) - (side - 1) / 2) * spacing_m
+    x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
+    base = np.stack([x.ravel(), y.ravel(), z.ravel() + side * spacing_m / 2 + 20.0], axis=1)
+    centre = np.array([0.0, 0.0, base[:, 2].mean()])
+
+    def scaled(s: float) -> np.ndarray:
+        return centre + (base - centre) * s
+
+    def turned(deg: float, s: float = 1.5) -> np.ndarray:
+        a = math.radians(deg)
+        rot = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+        return centre + ((base - centre) * s) @ rot.T
+
+    shapes = [scaled(1.0), scaled(1.5), turned(60.0), scaled(1.5)]
+    keys = []
+    t = 0.0
+    k = 0
+    while t <= duration_s - 1e-9:
+        keys.append({"t": t, "hold_s": min(20.0, 0.3 * 60.0),
+                     "offsets": shapes[k % len(shapes)].round(4).tolist()})
+        t += 60.0
+        k += 1
+    n = len(base)
+    cols = math.ceil(math.sqrt(n))
+    gx = (np.arange(n) % cols - (cols - 1) / 2) * spacing_m
+    gy = (np.arange(n) // cols - (cols - 1) / 2) * spacing_m
+    slots = np.stack([gx, gy, np.zeros(n)], axis=1)  # a ground grid of start slots
+    phase = (base[:, 0] - base[:, 0].min()) / (np.ptp(base[:, 0]) + 1e-9) * 360.0
+    return load_show_dict({
+        "version": 1,
+        "name": f"bench grid {n}",
+        "drones": n,
+        "initial": slots.round(4).tolist(),
+        "graph": {"kind": "knn", "k": 6},
+        "formations": keys,
+        "motions": [{"kind": "sinusoid", "amplitude_m": [0, 0, 1.0], "period_s": 12,
+                     "phase_deg": phase.round(3).tolist(), "t_start_s": 30.0,
+                     "t_end_s": duration_s - 30.0, "ramp_s": 10.0}],
+        "duration_s": duration_s,
+        "altitude_m": 0.0,
+        "safety": {"battery_flight_time_s": 2000},
+    }, path=f"<bench {n}>")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="100 drones, 2 minutes (smoke run)")
+    args = ap.parse_args()
+    side, dur = (5, 120.0) if args.quick else (10, 600.0)
+    out: dict[str, Any] = {}
+    show = grid_show(side, dur)
+    w = time.perf_counter()
+    rep = static_checks(show)
+    wall = time.perf_counter() - w
+    out["static"] = {
+        "drones": show.n,
+        "duration_s": dur,
+        "wall_s": round(wall, 3),
+        "target_s": 30.0,
+        "passed": rep.passed,
+        "findings": len(rep.findings),
+        "failed": rep.failed_checks(),
+        "samples": rep.figures["samples"],
+        "min_distance_m": rep.figures["min_distance_m"],
+        "refined_samples": rep.figures["refined_samples"],
+        "refined_pair_samples": rep.figures["refined_pair_samples"],
+        "reference_wall_s": round(rep.figures["static_wall_s"], 3),
+    }
+    sides = (3, 4, 5) if args.quick else (4, 6, 8, 10)
+    mem: list[dict[str, float]] = []
+    for s in sides:
+        sh = grid_show(s, 120.0)
+        tracemalloc.start()
+        reference_checks(sh)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        mem.append({"drones": sh.n, "peak_mib": round(peak / 2**20, 3)})
+    ns = np.log([m["drones"] for m in mem])
+    ps = np.log([m["peak_mib"] for m in mem])
+    out["memory"] = {
+        "duration_s": 120.0,
+        "runs": mem,
+        "growth_exponent": round(float(np.polyfit(ns, ps, 1)[0]), 3),
+    }
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
