@@ -77,3 +77,34 @@ def test_trials_report_the_worst_trial(tmp_path: Path) -> None:
     r2 = CliRunner().invoke(app, args)
     assert json.loads(out.read_text())["figures"]["monte_carlo"]["worst"] == first  # seeded
     assert r2.exit_code == r.exit_code
+
+
+@pytest.mark.timeout(60)
+def test_live_option_against_the_emulator(tmp_path: Path) -> None:
+    """``--udp`` runs the live checks: a vehicle with a low battery is refused."""
+    from showctl.link.sitl_adapter import emulator_config
+    from showctl.show import load_show
+    from sitl import Emulator
+    from sitl.faults import FaultConfig
+
+    path = tmp_path / "two.yaml"
+    path.write_text(
+        "version: 1\ndrones: [{id: 1, sysid: 1}, {id: 2, sysid: 2}]\naltitude_m: 10\n"
+        "origin: {lat: 47.397742, lon: 8.545594, alt_m: 488.0}\n"
+        "formations: [{t: 0, offsets: [[0, 0, 0], [6, 0, 0]]}]\nduration_s: 10\n"
+    )
+    show = load_show(path)
+    cfg = emulator_config(show, flavor="px4", gps_fix_delay_s=0.2, ekf_ready_delay_s=0.2,
+                          faults=FaultConfig(battery_failsafe_at_s={1: 0.0}))
+    emu = Emulator(cfg)
+    ports = emu.ports
+    out = tmp_path / "pf.json"
+    with emu:
+        r = CliRunner().invoke(app, ["preflight", str(path), "--no-sim", "--udp",
+                                     f"127.0.0.1:{ports[0]}-{ports[-1]}", "--timeout", "2",
+                                     "--json", str(out)])
+    assert r.exit_code == 1, r.output
+    data = json.loads(out.read_text())
+    assert [(f["check"], f["drones"]) for f in data["findings"]] == [("battery_level", [2])]
+    assert data["figures"]["vehicles_heard"] == 2
+    assert "battery_level" in data["checks"] and "gps_fix" in data["checks"]
