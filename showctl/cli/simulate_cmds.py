@@ -389,9 +389,15 @@ def parse_set(spec: str) -> tuple[list[str], list[Any]]:
     values: list[Any] = []
     for item in vals.split(","):
         try:
-            values.append(yaml.safe_load(item.strip()))
+            v = yaml.safe_load(item.strip())
         except yaml.YAMLError:
             raise UsageError(f"--set {spec!r}: cannot read value {item!r}") from None
+        if isinstance(v, str):  # YAML 1.1 reads "1e6" as a string
+            try:
+                v = float(v)
+            except ValueError:
+                pass
+        values.append(v)
     return path, values
 
 

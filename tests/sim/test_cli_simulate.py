@@ -111,6 +111,10 @@ def test_sweep_paper_table5_layout(tmp_path: Path) -> None:
     rows = json.loads(out.read_text())["rows"]
     assert [row["values"]["controller.avoidance.b"] for row in rows] == [5, 10, 20]
     assert rows[0]["paper"]["min_inter_drone_distance_m"] == 1.1
+    from showctl.cli.simulate_cmds import parse_set
+
+    assert parse_set("limits.max_accel_m_s2=4,1e6, 2.5") == (
+        ["limits", "max_accel_m_s2"], [4, 1e6, 2.5])
     r = runner.invoke(app, ["sweep", PAPER, "--set", "controller.avoidance.b"])
     assert r.exit_code == 2 and "KEY.PATH=V1,V2" in r.output
     r = runner.invoke(app, ["sweep", PAPER, "--set", "controller.avoidance.b=-1"])
