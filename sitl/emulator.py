@@ -397,6 +397,7 @@ class Emulator:
         if self._thread is not None:
             return self
         self._stop.clear()
+        self._open_links()  # bind in the caller's thread: a busy port raises OSError here
         self._wall0 = self.clock()
         self._thread = threading.Thread(target=self._run, name="sitl-emulator", daemon=True)
         self._thread.start()
@@ -522,7 +523,6 @@ class Emulator:
     def _run(self) -> None:
         sel = selectors.DefaultSelector()
         try:
-            self._open_links()
             for link in self.links:
                 for s in link.fileno_list():
                     sel.register(s, selectors.EVENT_READ, link)

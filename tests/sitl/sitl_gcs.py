@@ -19,8 +19,12 @@ class Gcs:
         self.conn = mavutil.mavlink_connection(
             url, source_system=255, source_component=190, dialect=dialect, autoreconnect=False
         )
-        self.mav = self.conn.mav
         self.seen: list[Any] = []
+
+    @property
+    def mav(self) -> Any:
+        """The connection's MAVLink object (mavutil swaps it for MAVLink 2 on the first v2 frame)."""
+        return self.conn.mav
 
     def close(self) -> None:
         self.conn.close()
