@@ -97,6 +97,7 @@ class FlyConfig:
     json_out: Path | None = None
     discover_timeout_s: float = 20.0
     ready_timeout_s: float = 120.0
+    position_timeout_s: float = 90.0
     start_timeout_s: float = 60.0
     land_timeout_s: float = 60.0
     stale_s: float = 0.5
@@ -147,6 +148,7 @@ def open_fleet(
     signing_key: str | None = None,
     log_dir: Path | None = None,
     flavor: str = "auto",
+    clock: Callable[[], float] | None = None,
 ) -> Fleet:
     """Open the networks of ``--udp``/``--tcp`` specs as one :class:`Fleet`.
 
@@ -171,7 +173,9 @@ def open_fleet(
         for n in nets:
             n.close()
         raise
-    return Fleet(nets, flavor=flavor)
+    if clock is None:
+        return Fleet(nets, flavor=flavor)
+    return Fleet(nets, flavor=flavor, clock=clock)
 
 
 @dataclass
@@ -481,9 +485,10 @@ class Flight:
 
     # --- 3/4. origin, offsets, assignment ----------------------------------------------------
     def _wait_positions(self, keys: Sequence[Key], need_local: bool) -> None:
-        """Wait (bounded) until every vehicle has a global (and local) position."""
+        """Wait (bounded by ``position_timeout_s``) until every vehicle has a global (and local)
+        position; on timeout the live checks give the reasons."""
         fleet, cfg = self.fleet, self.cfg
-        deadline = fleet.clock() + cfg.ready_timeout_s
+        deadline = fleet.clock() + cfg.position_timeout_s
         last_note = -math.inf
         while True:
             fleet.poll(0.05)
@@ -500,10 +505,11 @@ class Flight:
                 raise AbortedError("aborted while waiting for positions; nothing was armed")
             now = fleet.clock()
             if now > deadline:
+                self._refuse_from_live_checks(keys)
                 names = ", ".join(f"{_words(v)} (GPS fix {v.gps_fix_type})" for v in waiting[:10])
                 raise SafetyError(
-                    f"no position estimate within {cfg.ready_timeout_s:g} s from {names}; "
-                    "nothing was armed"
+                    f"refusing to arm: no position estimate within {cfg.position_timeout_s:g} s "
+                    f"from {names}"
                 )
             if now - last_note > 5.0:
                 last_note = now
@@ -567,23 +573,28 @@ class Flight:
             for s, vi in zip(free_slots, idx, strict=True):
                 keys[s] = free_vehicles[vi]
         out = [k for k in keys if k is not None]
-        tol = float(show.safety.slot_tolerance_m)
-        far = []
-        for i, k in enumerate(out):
-            dist = float(np.linalg.norm(pos[k][:2] - slots[i, :2]))
-            if dist > tol:
-                far.append(
-                    f"drone {i + 1} ({fleet.vehicles[k].name()}) is {dist:.1f} m from its "
-                    f"start slot (tolerance {tol:g} m)"
-                )
-        if far:
-            raise SafetyError("refusing to arm: " + "; ".join(far))
+        if len(out) != self.n:
+            raise LinkError(f"only {len(out)} of {self.n} drones have a vehicle; nothing was armed")
         return out
 
     # --- 5. checks --------------------------------------------------------------------------
     def statuses(self) -> list[VehicleStatus]:
         """Snapshots of the assigned vehicles in drone order."""
         return [self.fleet.status(k, self.origin) for k in self.keys]
+
+    def _refuse_from_live_checks(self, keys: Sequence[Key]) -> None:
+        """Raise SafetyError with the live checks' findings for ``keys`` (if there are any)."""
+        pre = _preflight()
+        if pre is None:
+            return
+        _, live_checks = pre
+        statuses = [self.fleet.status(k, self.origin) for k in keys]
+        if len(keys) == self.n and self.keys:
+            findings = live_checks(self.show, statuses, np.arange(self.n))
+        else:  # before the assignment: the slot check means nothing yet
+            findings = [f for f in live_checks(self.show, statuses, None) if f.check != "slot"]
+        if findings:
+            raise SafetyError("refusing to arm: " + "; ".join(f.message for f in findings[:20]))
 
     def live_checks(self) -> None:
         """Static and live checks via ``showctl.preflight``; any finding refuses to arm."""
@@ -911,8 +922,13 @@ class Flight:
             hb.enabled = pending_mode & (self.phase != LOST)
             if hb.enabled.any():
                 hb.hold()
-            if not armed.any():
-                self._say("all vehicles disarmed")
+            lost = self.phase == LOST
+            if not (armed & ~lost).any():
+                if (armed & lost).any():
+                    names = ", ".join(self._vehicle(k).name() for k in np.flatnonzero(armed & lost))
+                    self._say(f"all reachable vehicles disarmed; lost, last seen armed: {names}")
+                else:
+                    self._say("all vehicles disarmed")
                 return
             if now > deadline:
                 names = ", ".join(self._vehicle(k).name() for k in np.flatnonzero(armed))

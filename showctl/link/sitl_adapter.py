@@ -69,14 +69,10 @@ def emulator_config(
     key = bytes.fromhex(signing_key) if signing_key else None
     if base_port is None:
         base_port = free_udp_ports(n)[0]
+    fields: dict[str, Any] = {"start_enu_m": start_world, "home": home}
+    fields.update(extra)
     return EmulatorConfig(
-        n_vehicles=n,
-        flavor=flavor,
-        base_port=base_port,
-        home=home,
-        start_enu_m=start_world,
-        signing_key=key,
-        **extra,
+        n_vehicles=n, flavor=flavor, base_port=base_port, signing_key=key, **fields
     )
 
 

@@ -73,8 +73,11 @@ def fly_sitl(
     report = error = None
     with Emulator(cfg) as emulator:
         ports = emulator.ports
+        # with emulator speedup, fly runs on the emulator's clock (sim seconds), honestly
+        clock = emulator.sim_time if cfg.speedup != 1.0 else None
         fleet = open_fleet(udp=[f"127.0.0.1:{ports[0]}-{ports[-1]}"],
-                           signing_key=signing_key_fly, flavor=fleet_flavor, log_dir=log_dir)
+                           signing_key=signing_key_fly, flavor=fleet_flavor, log_dir=log_dir,
+                           clock=clock)
         flight = Flight(show, fleet, fc, AbortSignal())
         th = None
         if during is not None:

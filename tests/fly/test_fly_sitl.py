@@ -1,0 +1,149 @@
+"""`fly` end to end against the sitl emulator on loopback, both autopilot flavours.
+
+Every flight checks the emulator's ground truth (not fly's own telemetry): all landed and
+disarmed at the end, no two airborne vehicles ever closer than rho_min, and the final formation
+within tolerance. Where the emulator runs faster than real time, fly runs on the emulator's
+clock (sim seconds), so rates and timeouts mean what they say.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness import DATA, fly_sitl, min_true_distance
+from showctl.errors import LinkError, SafetyError
+from showctl.fly import FlyConfig
+from showctl.show import load_show
+
+KEY = "42" * 32
+OTHER_KEY = "17" * 32
+
+
+def _assert_landed_disarmed(run) -> None:
+    assert not np.any(run.final["armed"]), run.final
+    assert np.all(run.final["landed"]), run.final
+
+
+def _assert_completed(run, show_file, rho_min: float) -> None:
+    assert run.error is None, f"{run.error!r}\n" + "\n".join(run.events)
+    assert run.report["outcome"] == "completed"
+    _assert_landed_disarmed(run)
+    assert min_true_distance(run.truth) >= rho_min
+    tol = load_show(show_file).safety.formation_tolerance_m
+    assert run.report["final_formation_error_m"] <= tol
+    assert run.report["collisions"] == 0
+
+
+@pytest.mark.timeout(120)
+def test_triangle_px4_real_time(tmp_path):
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", log_dir=tmp_path)
+    _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
+    assert run.report["loop_period_p99_ms"] < 60.0
+    assert (tmp_path / "network0.tlog").stat().st_size > 10_000
+    assert (tmp_path / "fly_log.csv").read_text().startswith("t_s,drone,cmd_vel_e_m_s")
+
+
+@pytest.mark.timeout(120)
+def test_triangle_ardupilot_with_signing_both_sides():
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="ardupilot", speedup=2.0,
+                   signing_key_vehicles=KEY, signing_key_fly=KEY)
+    _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
+    # ArduPilot shows the LED colour sent with LED_CONTROL (red from t = 6 s)
+    assert tuple(run.final["rgb"][0]) == (255, 0, 0)
+
+
+@pytest.mark.timeout(150)
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_grid25_flies_to_completion(flavor):
+    run = fly_sitl(DATA / "grid25_short.yaml", flavor=flavor, speedup=2.0)
+    _assert_completed(run, DATA / "grid25_short.yaml", 1.5)
+
+
+@pytest.mark.timeout(150)
+def test_twenty_percent_loss_each_way_completes_safely():
+    from sitl import FaultConfig
+
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", speedup=2.0,
+                   faults=FaultConfig(loss_up=0.2, loss_down=0.2))
+    _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
+    assert run.report["messages_lost"] > 0
+
+
+@pytest.mark.timeout(150)
+def test_silenced_vehicle_others_finish_and_keep_clear():
+    def silence_mid_show(emu, flight):
+        emu.wait_until(lambda: flight.backend is not None, 60)
+        emu.silence(2)
+
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", speedup=2.0,
+                   during=silence_mid_show)
+    assert run.error is None, f"{run.error!r}\n" + "\n".join(run.events)
+    assert any("lost" in e for e in run.events)
+    assert min_true_distance(run.truth) >= 1.0
+    # the two others flew the show and landed; the silenced one's own failsafe landed it
+    assert run.report["vehicles"][2]["phase"] == "lost"
+    assert run.report["metrics_drones"] == [1, 2]
+    assert run.report["final_formation_error_m"] <= 0.5
+    _assert_landed_disarmed(run)
+
+
+@pytest.mark.timeout(60)
+def test_wrong_signing_key_refused_before_arming():
+    cfg = FlyConfig(discover_timeout_s=4.0)
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="ardupilot", config=cfg,
+                   signing_key_vehicles=KEY, signing_key_fly=OTHER_KEY)
+    assert isinstance(run.error, LinkError)
+    assert "signature" in str(run.error) and "--signing-key" in str(run.error)
+    assert not np.any(np.asarray(run.truth["armed"]))
+
+
+@pytest.mark.timeout(60)
+def test_missing_vehicle_refused_and_named():
+    cfg = FlyConfig(discover_timeout_s=3.0)
+    from sitl import FaultConfig
+
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", config=cfg,
+                   faults=FaultConfig(silent_at_s={1: 0.0}))
+    assert isinstance(run.error, LinkError)
+    assert "discovery timed out" in str(run.error) and "2 of the 3" in str(run.error)
+    assert not np.any(np.asarray(run.truth["armed"]))
+
+
+@pytest.mark.timeout(60)
+def test_vehicle_far_from_its_slot_refused():
+    from showctl.link.sitl_adapter import emulator_config
+
+    show = load_show(DATA / "triangle_short.yaml")
+    start = emulator_config(show).start_enu_m.copy()
+    start[2] += (0.0, 6.0, 0.0)  # drone 3 stands 6 m north of its slot
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", start_enu_m=start)
+    assert isinstance(run.error, SafetyError)
+    assert "refusing to arm" in str(run.error) and "slot" in str(run.error)
+    assert not np.any(np.asarray(run.truth["armed"]))
+
+
+@pytest.mark.timeout(60)
+def test_no_gps_fix_refused_with_reason():
+    cfg = FlyConfig(position_timeout_s=4.0)
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="ardupilot", config=cfg,
+                   gps_fix_delay_s=1e6, ekf_ready_delay_s=1e6)
+    assert isinstance(run.error, SafetyError)
+    assert "refusing to arm" in str(run.error) and "GPS" in str(run.error)
+    assert not np.any(np.asarray(run.truth["armed"]))
+
+
+@pytest.mark.timeout(150)
+def test_geofence_breach_lands_the_vehicle():
+    def blow_east(emu, flight):
+        emu.wait_until(lambda: flight.backend is not None, 60)
+        emu.faults.wind = np.array([25.0, 0.0, 0.0])  # overpowers the vehicles' 5 m/s^2
+        emu.faults.has_wind = True
+        emu.wait_until(lambda: any("geofence" in e for e in flight.events), 30)
+        emu.faults.wind = np.zeros(3)
+
+    run = fly_sitl(DATA / "triangle_fence.yaml", flavor="ardupilot", speedup=2.0,
+                   during=blow_east)
+    assert any("geofence breach" in e and "landing it" in e for e in run.events), run.events
+    assert "LAND" in set(np.asarray(run.truth["mode"]).ravel().tolist())
+    _assert_landed_disarmed(run)
