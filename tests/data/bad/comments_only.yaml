@@ -1,0 +1,2 @@
+# defect: only comments, no show
+# version: 1

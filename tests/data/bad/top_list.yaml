@@ -1,0 +1,3 @@
+# defect: a list, not a mapping
+- version: 1
+- drones: 3

@@ -1,0 +1,2 @@
+# defect: a scalar, not a mapping
+just some text
