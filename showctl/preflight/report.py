@@ -15,6 +15,8 @@ import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Finding:
@@ -128,10 +130,10 @@ def _jsonable(obj: Any) -> Any:
         return [_jsonable(v) for v in obj]
     if isinstance(obj, float):
         return _num(obj)
-    if hasattr(obj, "item") and callable(obj.item):  # numpy scalar
-        return _jsonable(obj.item())
-    if hasattr(obj, "tolist"):  # numpy array
+    if isinstance(obj, np.ndarray):
         return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
     return obj
 
 

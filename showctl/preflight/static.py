@@ -557,14 +557,20 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
         pairs_at: list[np.ndarray] = []
         for k in range(m + 1):
             tree = cKDTree(h[k])
-            if n > 1:
+            pr = tree.query_pairs(r_search + reach_at[k], output_type="ndarray")
+            pairs_at.append(pr[:, 0].astype(np.int64) * n + pr[:, 1])
+            # the sampled minimum distance: from the pairs found, else a nearest-neighbour query
+            if len(pr):
+                dd = _nrm(h[k, pr[:, 0]] - h[k, pr[:, 1]])
+                kk = int(np.argmin(dd))
+                if dd[kk] < gmin[0]:
+                    gmin = (float(dd[kk]), float(tc[k]), int(pr[kk, 0]), int(pr[kk, 1]))
+            elif n > 1 and gmin[0] > r_search:
                 dnn, inn = tree.query(h[k], k=2)
                 kk = int(np.argmin(dnn[:, 1]))
                 if dnn[kk, 1] < gmin[0]:
                     a_, b_ = sorted((kk, int(inn[kk, 1])))
                     gmin = (float(dnn[kk, 1]), float(tc[k]), a_, b_)
-            pr = tree.query_pairs(r_search + reach_at[k], output_type="ndarray")
-            pairs_at.append(pr[:, 0].astype(np.int64) * n + pr[:, 1])
         for k in range(m):
             keys = np.union1d(pairs_at[k], pairs_at[k + 1])
             if not len(keys):

@@ -197,3 +197,39 @@ def test_graph_check_names_unreachable_drones() -> None:
     cut = dataclasses.replace(pinned, edges0=np.array([[1, 0]]))  # 3 hears nobody
     f = graph_check(cut)
     assert f and f[0].drones == (3,)
+
+
+@pytest.mark.timeout(30)
+def test_latlon_geofence_matches_the_show_frame_polygon() -> None:
+    import yaml
+
+    from showctl.frames import GeoOrigin
+
+    raw = yaml.safe_load((DATA / "geofence_polygon.yaml").read_text())
+    origin = GeoOrigin(47.397742, 8.545594, 488.0, 30.0)
+    sq = np.array([[-30, -30, 0], [30, -30, 0], [30, 30, 0], [-30, 30, 0]], dtype=float)
+    lat, lon, _ = origin.show_to_geodetic(sq)
+    raw["origin"] = {"lat": origin.lat_deg, "lon": origin.lon_deg, "alt_m": origin.alt_m,
+                     "heading_deg": origin.heading_deg}
+    raw["safety"]["geofence"] = {"polygon_latlon": np.stack([lat, lon], 1).tolist(),
+                                 "margin_m": 2}
+    rep = static_checks(load_show_dict(raw))
+    assert [(f.check, f.drones) for f in rep.findings] == [("geofence", (1,))]
+    assert rep.findings[0].t_s == pytest.approx(25.0, abs=1e-3)
+    assert rep.findings[0].value == pytest.approx(-10.0, abs=0.01)
+
+
+def test_json_is_strict_even_with_infinite_values(tmp_path: Path) -> None:
+    import json
+
+    from showctl.preflight import Finding, PreflightReport, write_json_atomic
+
+    rep = PreflightReport(
+        findings=[Finding("heartbeat", (2,), None, float("inf"), 3.0, "never heard", "s")],
+        checks=["heartbeat"], figures={"x": float("nan"), "arr": np.arange(3)}, show="s.yaml",
+    )
+    out = tmp_path / "r.json"
+    write_json_atomic(out, rep.as_dict())
+    data = json.loads(out.read_text())
+    assert data["findings"][0]["value"] == "inf" and data["figures"]["x"] is None
+    assert data["figures"]["arr"] == [0, 1, 2] and data["failed"] == ["heartbeat"]
