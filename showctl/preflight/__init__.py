@@ -1,13 +1,35 @@
 """Preflight: prove a show safe before anyone arms.
 
-* :func:`static_checks`: the show's reference trajectories (guaranteed between samples) and its
-  plan (graph, gains, avoidance parameters, takeoff, battery). Used by ``fly`` before arming.
+* :func:`static_checks`: the show's plan and its reference trajectories, guaranteed between
+  samples (:mod:`showctl.preflight.static`). ``fly`` runs it before arming.
 * :func:`closed_loop_checks`: the closed loop simulated from the initial positions, and a seeded
-  Monte Carlo over position noise, wind, latency and placement errors.
-* :func:`live_checks`: the vehicles themselves (heard, fix, battery, disarmed, at their slots).
+  Monte Carlo over position noise, wind, latency and placement errors
+  (:mod:`showctl.preflight.closed_loop`).
+* :func:`live_checks`: the vehicles themselves (:mod:`showctl.preflight.live`); ``fly`` runs it.
 
-Findings are :class:`Finding` objects (check, 1-based drones, time, value, limit, message);
-a run is a :class:`PreflightReport`.
+Findings are :class:`Finding` objects (check, 1-based drones, show time, value, limit, unit,
+message); a run is a :class:`PreflightReport` (``passed``, ``findings``, ``checks``, ``figures``).
+
+Checks
+------
+Plan (:mod:`showctl.preflight.plan`): ``graph``, ``gains``, ``avoidance`` (0 < rho_min < d,
+rho_min >= 2 vehicle radii), ``takeoff`` (start slots, first sideways move), ``battery``,
+``continuity`` (un-ramped sinusoids jump).
+
+Reference, flown positions ``h_i(t) + (0, 0, altitude_m)``: ``min_distance``,
+``horizontal_speed``, ``vertical_speed`` (limits: the lower of ``safety`` and the vehicle
+``limits``, including ``limits.max_speed_m_s``), ``acceleration`` (and ``horizontal_accel`` /
+``vertical_accel`` when the vehicle's per-axis limits are lower), ``altitude``, ``ground``,
+``min_nav_altitude``, ``geofence`` (polygon and ceiling, less the margin), ``avoidance_room`` (the
+formation keeps pairs outside d), ``closing_speed`` (pairs closing inside d + 2 x formation
+tolerance faster than ``sqrt(4 a_max (d - rho_min))``, the speed from which two drones braking at
+``a_max`` each stop within ``d - rho_min``).
+
+Closed loop: ``sim_collision`` (closer than rho_min), ``sim_min_distance``, ``sim_speed``,
+``sim_accel``, ``sim_closing_speed``; the same as ``mc_*`` for the worst Monte Carlo trial.
+
+Live: ``vehicle_missing``, ``heartbeat``, ``position``, ``gps_fix``, ``battery_level``, ``armed``,
+``landed``, ``slot``, ``autopilot``.
 """
 
 from __future__ import annotations
