@@ -23,7 +23,9 @@ minimum inter-drone distance
     pass is missed.
 time to formation
     The first frame time after which the formation error stays below ``formation_tolerance_m``
-    to the end (``None`` if it never settles).
+    to the end (``None`` if it never settles). Decided at every frame: with ``r = max_i |e_i -
+    ebar|``, ``r <= error <= 2 r``, so only frames where ``r <= tol < 2 r`` need the exact
+    diameter (the stored error series itself may be decimated, ``formation_every``).
 mean control effort
     The time average (over frames, trapezoid-free: frames are uniform) of the mean ``|u_i|``
     of the commanded (saturated) acceleration, m/s^2.
@@ -50,10 +52,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.spatial import ConvexHull, cKDTree
 
 _DENSE_DIAMETER_MAX = 256
 _ALL_PAIRS_MAX = 48
+_ONES3 = np.ones(3)
 
 
 def max_pairwise_distance(points: np.ndarray) -> float:
@@ -95,11 +99,11 @@ def _dense_diameter(x: np.ndarray, chunk: int = 512) -> float:
 def closest_approach(r0: np.ndarray, r1: np.ndarray) -> np.ndarray:
     """Minimum of ``|r0 + s (r1 - r0)|`` over ``s in [0, 1]``, row-wise, ``(P, 3) -> (P,)``."""
     dr = r1 - r0
-    dd = np.einsum("ij,ij->i", dr, dr)
-    s = np.where(dd > 0, -np.einsum("ij,ij->i", r0, dr) / np.where(dd > 0, dd, 1.0), 0.0)
-    s = np.clip(s, 0.0, 1.0)
+    dd = np.square(dr) @ _ONES3
+    dot = (r0 * dr) @ _ONES3
+    s = np.clip(-dot / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
     r = r0 + s[:, None] * dr
-    return np.sqrt(np.einsum("ij,ij->i", r, r))
+    return np.sqrt(np.square(r) @ _ONES3)
 
 
 @dataclass
@@ -142,7 +146,11 @@ class FlightMonitor:
         self._prev: np.ndarray | None = None
         self._best = math.inf
         self._pairs: np.ndarray = np.zeros((0, 2), dtype=np.int64)
+        self._diff: sp.csr_matrix | None = None
+        self._r_prev: np.ndarray | None = None  # diff @ previous positions (same list)
         self._list_pos: np.ndarray | None = None
+        self._last_above_t: float | None = None
+        self._last_frame_above = True
         self._radius = math.inf
         self._collisions: dict[tuple[int, int], list[float]] = {}
         self._max_rel_accel = 0.0
@@ -156,7 +164,7 @@ class FlightMonitor:
         if self.n <= _ALL_PAIRS_MAX:  # few drones: every pair, every step, never rebuilt
             if self._list_pos is None:
                 iu = np.triu_indices(self.n, k=1)
-                self._pairs = np.stack(iu, axis=1).astype(np.int64)
+                self._set_pairs(np.stack(iu, axis=1).astype(np.int64))
                 self._radius = math.inf
                 self._list_pos = pos.copy()
             return
@@ -167,18 +175,34 @@ class FlightMonitor:
         step = 0.0
         if self._prev is not None:
             mv = pos - self._prev
-            step = math.sqrt(float(np.einsum("ij,ij->i", mv, mv).max()))
+            step = math.sqrt(float((np.square(mv) @ _ONES3).max()))
         # exact for this step's chords (2 step) and while drones stay within skin / 2
         self._radius = base + self.skin_m
-        self._pairs = cKDTree(pos).query_pairs(self._radius + 2.0 * step, output_type="ndarray")
+        self._set_pairs(
+            cKDTree(pos).query_pairs(self._radius + 2.0 * step, output_type="ndarray")
+        )
         self._list_pos = pos.copy()
+
+    def _set_pairs(self, pairs: np.ndarray) -> None:
+        self._pairs = pairs
+        k = pairs.shape[0]
+        self._diff = sp.csr_matrix(
+            (np.tile([1.0, -1.0], k), (np.repeat(np.arange(k), 2), pairs.reshape(-1))),
+            shape=(k, self.n),
+        )
+        self._r_prev = None
 
     def _pair_distances(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         i, j = self._pairs[:, 0], self._pairs[:, 1]
-        r1 = pos[i] - pos[j]
-        if self._prev is None:
-            return i, j, np.sqrt(np.einsum("ij,ij->i", r1, r1))
-        return i, j, closest_approach(self._prev[i] - self._prev[j], r1)
+        assert self._diff is not None
+        r1 = np.asarray(self._diff @ pos)  # q_i - q_j for every listed pair
+        r0 = self._r_prev
+        if r0 is None and self._prev is not None:
+            r0 = np.asarray(self._diff @ self._prev)
+        self._r_prev = r1
+        if r0 is None:
+            return i, j, np.sqrt(np.square(r1) @ _ONES3)
+        return i, j, closest_approach(r0, r1)
 
     def _distances(self, t_s: float, pos: np.ndarray) -> float:
         """Smallest pair distance within the step ending at this frame (exact)."""
@@ -189,7 +213,7 @@ class FlightMonitor:
             self._rebuild(pos, last)
         elif self.n > _ALL_PAIRS_MAX:
             mv = pos - self._list_pos
-            if float(np.einsum("ij,ij->i", mv, mv).max()) > (0.5 * self.skin_m) ** 2:
+            if float((np.square(mv) @ _ONES3).max()) > (0.5 * self.skin_m) ** 2:
                 self._rebuild(pos, last)
         i, j, dist = self._pair_distances(pos)
         step_min = float(dist.min()) if dist.size else math.inf
@@ -197,6 +221,7 @@ class FlightMonitor:
             # Pairs outside the list are only known to be farther than radius - skin: widen it
             # so that the per-step minimum (the plotted curve) is exact, not just the global one.
             self._rebuild(pos, 1.5 * step_min)  # geometric: O(log) rebuilds while spreading
+            self._r_prev = None
             i, j, dist = self._pair_distances(pos)
             step_min = float(dist.min()) if dist.size else math.inf
         self._best = min(self._best, step_min)
@@ -242,24 +267,42 @@ class FlightMonitor:
         e = pos - h_enu_m
         ebar = e.mean(axis=0)
         dev = e - ebar
-        dev2 = np.einsum("ij,ij->i", dev, dev)
+        dev2 = np.square(dev) @ _ONES3
+        rmax = math.sqrt(float(dev2.max()))
         if self.anchored:
-            self.tracking_error_m.append(float(np.sqrt(np.einsum("ij,ij->i", e, e).max())))
+            self.tracking_error_m.append(math.sqrt(float((np.square(e) @ _ONES3).max())))
         else:
-            self.tracking_error_m.append(float(np.sqrt(dev2.max())))
+            self.tracking_error_m.append(rmax)
         hc = h_enu_m - h_enu_m.mean(axis=0)
-        s = max(math.sqrt(float(np.einsum("ij,ij->", hc, hc)) / self.n), 1.0)
+        s = max(math.sqrt(float(np.square(hc).sum()) / self.n), 1.0)
         self.coherence.append(max(0.0, 1.0 - math.sqrt(float(dev2.mean())) / s))
+        # The formation error D = max_ij |e_i - e_j| satisfies rmax <= D <= 2 rmax: the
+        # tolerance test is decided by these bounds except near the crossing, where the exact
+        # diameter is computed; so the time to formation is exact to the frame.
+        exact: float | None = None
         if self._frames % max(1, self.formation_every) == 0:
+            exact = max_pairwise_distance(e)
             self.formation_t_s.append(float(t_s))
-            self.formation_error_m.append(max_pairwise_distance(e))
+            self.formation_error_m.append(exact)
+        tol = self.formation_tolerance_m
+        if exact is not None:
+            above = exact > tol
+        elif rmax > tol:
+            above = True
+        elif 2.0 * rmax <= tol:
+            above = False
+        else:
+            above = max_pairwise_distance(e) > tol
+        if above:
+            self._last_above_t = float(t_s)
+        self._last_frame_above = above
         if accel_enu_m_s2 is not None:
-            un = np.sqrt(np.einsum("ij,ij->i", accel_enu_m_s2, accel_enu_m_s2))
+            un = np.sqrt(np.square(accel_enu_m_s2) @ _ONES3)
             self.mean_u_m_s2.append(float(un.mean()))
             self.max_u_m_s2.append(float(un.max()))
             self._max_rel_accel = max(self._max_rel_accel, 2.0 * float(un.max()))
         if avoid_accel_m_s2 is not None:
-            an = np.sqrt(np.einsum("ij,ij->i", avoid_accel_m_s2, avoid_accel_m_s2))
+            an = np.sqrt(np.square(avoid_accel_m_s2) @ _ONES3)
             self.peak_avoid_m_s2.append(float(an.max()))
         self._prev = pos.copy()
         self._last_e = e
@@ -273,18 +316,14 @@ class FlightMonitor:
             self.formation_t_s.append(self.t_s[-1])
             self.formation_error_m.append(max_pairwise_distance(self._last_e))
         fe = np.asarray(self.formation_error_m)
-        ft = np.asarray(self.formation_t_s)
-        above = np.nonzero(fe > self.formation_tolerance_m)[0]
-        if fe.size == 0:
-            t_form = None
-        elif above.size == 0:
-            t_form = float(ft[0])
-        elif above[-1] == fe.size - 1:
-            t_form = None
-        else:
-            t_form = float(ft[above[-1] + 1])
-        track = np.asarray(self.tracking_error_m)
         tt = np.asarray(self.t_s)
+        if tt.size == 0 or self._last_frame_above:
+            t_form = None
+        elif self._last_above_t is None:
+            t_form = float(tt[0])
+        else:
+            t_form = float(tt[np.searchsorted(tt, self._last_above_t, side="right")])
+        track = np.asarray(self.tracking_error_m)
         if t_form is not None and track.size:
             max_track = float(track[tt >= t_form].max())
         else:

@@ -237,8 +237,8 @@ def simulate(
     record_every
         Keep every k-th frame in the result (default: automatic, bounded memory).
     formation_every
-        Compute the exact formation error every k steps (default: every step up to 256 drones,
-        else about every 0.1 s).
+        Store the exact formation error every k steps (default: every step up to 256 drones,
+        else about every 0.25 s); the time to formation is decided at every step regardless.
     progress
         Called as ``progress(step, steps)`` about 100 times.
     clock
@@ -263,7 +263,7 @@ def simulate(
     steps = max(1, int(round(dur / dt_s)))
     rec = record_every or auto_record_every(n, steps)
     if formation_every is None:
-        formation_every = 1 if n <= 256 else max(1, int(round(0.1 / dt_s)))
+        formation_every = 1 if n <= 256 else max(1, int(round(0.25 / dt_s)))
     mon = FlightMonitor(
         n,
         p.avoidance.rho_min,

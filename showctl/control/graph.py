@@ -18,7 +18,7 @@ which method was used:
 
 * closed forms for the directed ring (``1 - exp(2 pi i k / N)``), the undirected ring
   (``2 - 2 cos(2 pi k / N)``) and the complete graph (``N``), unpinned or uniformly pinned;
-* a dense eigendecomposition when ``N <= DENSE_MAX``;
+* a dense eigendecomposition when ``N <= DENSE_SYMMETRIC_MAX`` (symmetric) or ``DENSE_MAX``;
 * for larger symmetric matrices (undirected graphs, e.g. ``knn``), the extreme eigenvalues by
   ARPACK (``eigsh``, shift-invert about 0 for the smallest), exact to solver tolerance;
 * for larger non-symmetric matrices, ARPACK ``eigs`` for the eigenvalues of smallest real part
@@ -36,7 +36,11 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 DENSE_MAX = 1200
-"""Largest N for which spectra are computed with a dense eigendecomposition."""
+"""Largest N for which non-symmetric spectra are computed with a dense eigendecomposition."""
+
+DENSE_SYMMETRIC_MAX = 300
+"""Largest N for which symmetric spectra are computed densely (beyond: ARPACK extremes, which
+suffice for the interval proof in :mod:`showctl.control.gains`)."""
 
 GRAPH_KINDS = ("explicit", "directed-ring", "ring", "complete", "knn")
 
@@ -271,7 +275,7 @@ def spectrum(
         eig = closed
         method = "closed-form"
         sym = kind in ("ring", "complete")
-    elif n <= DENSE_MAX:
+    elif n <= DENSE_SYMMETRIC_MAX or (n <= DENSE_MAX and not is_symmetric(mat)):
         dense = sp.csr_matrix(mat).toarray()
         sym = bool(np.array_equal(dense, dense.T))
         eig = np.linalg.eigvalsh(dense).astype(complex) if sym else np.linalg.eigvals(dense)

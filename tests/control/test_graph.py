@@ -106,4 +106,6 @@ def test_large_knn_spectrum_is_sparse() -> None:
     lap = laplacian(adjacency(len(g), "knn", k=6, formation_enu_m=g))
     s = spectrum(pinned_matrix(lap, np.ones(len(g))), pinned=True)
     assert s.method == "arpack-symmetric"
-    assert s.alpha > 1.0  # pinning shifts every eigenvalue by k_p = 1
+    # uniform pinning shifts every eigenvalue of L by k_p = 1: the smallest is 0 + 1
+    assert s.alpha == pytest.approx(1.0, abs=1e-8)
+    assert s.lambda_max_abs > 1.0
