@@ -652,7 +652,17 @@ class Emulator:
             link.send(buf)
 
     def _text(self, i: int, severity: int, text: str) -> None:
-        self._send(i, mavc.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
+        """STATUSTEXT; longer than 50 bytes goes out in chunks (``id`` and ``chunk_seq``)."""
+        raw = text.encode()
+        if len(raw) <= 50:
+            self._send(i, mavc.MAVLink_statustext_message(severity, raw, 0, 0))
+            return
+        self._text_id = getattr(self, "_text_id", 0) % 65535 + 1
+        chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")  # a full last chunk needs an empty terminator
+        for seq, chunk in enumerate(chunks):
+            self._send(i, mavc.MAVLink_statustext_message(severity, chunk, self._text_id, seq))
 
     def _ack(self, i: int, command: int, result: int, m: Any) -> None:
         self._send(
@@ -1155,7 +1165,9 @@ class Emulator:
         if not self.gps_ok[i]:
             health &= ~s.MAV_SYS_STATUS_SENSOR_GPS
         if not self.ekf_ok[i]:
-            health &= ~(s.MAV_SYS_STATUS_AHRS | s.MAV_SYS_STATUS_PREARM_CHECK)
+            health &= ~s.MAV_SYS_STATUS_AHRS
+        if not (self._px4_ready(i) if self.px4 else self.ekf_ok[i]):
+            health &= ~s.MAV_SYS_STATUS_PREARM_CHECK
         if self.battery[i] <= 0.1:
             health &= ~s.MAV_SYS_STATUS_SENSOR_BATTERY
         return present, present, health
