@@ -178,7 +178,12 @@ def run_preflight(
     show = load_show(show_path)
     report = static_checks(show, dt_s=dt_s)
     if sim or trials:
-        report.extend(closed_loop_checks(show, trials=trials, seed=seed))
+        say = echo or (lambda s: None)
+
+        def progress(done: int, total: int) -> None:
+            say(f"Monte Carlo: trial {done}/{total}")
+
+        report.extend(closed_loop_checks(show, trials=trials, seed=seed, progress=progress))
     if udp or tcp:
         statuses, asg = gather_statuses(
             show, udp=udp, tcp=tcp, flavor=flavor, signing_key=signing_key,
