@@ -434,22 +434,22 @@ def _refine_pairs(
 
 def _closing(
     best: tuple[float, float, int, int], chord: np.ndarray, zone: float, ra: np.ndarray,
-    rb: np.ndarray, hda: np.ndarray, hdb: np.ndarray, pi: np.ndarray, pj: np.ndarray,
-    ta: float, tb: float,
+    rb: np.ndarray, rda: np.ndarray, rdb: np.ndarray, pi: np.ndarray, pj: np.ndarray,
+    ta: np.ndarray, tb: np.ndarray,
 ) -> tuple[float, float, int, int]:
-    """Largest closing speed ``-d|r|/dt`` at the ends of an interval, over the pairs whose
-    chord enters the zone during it (the speed at which they approach the avoidance disc)."""
+    """Largest closing speed ``-d|r|/dt`` at the ends of each interval, over the pairs whose
+    chord enters the zone during it (the speed at which they approach the avoidance disc).
+    Inputs are per (interval, pair) item: relative positions and velocities at both ends."""
     inz = chord <= zone
     if not inz.any():
         return best
     out = best
-    for r, hd, t in ((ra, hda, ta), (rb, hdb, tb)):
-        rr = r[inz]
-        rd = hd[pi[inz]] - hd[pj[inz]]
-        vc = -np.sum(rr * rd, axis=-1) / np.maximum(_nrm(rr), 1e-12)
+    for r, rd, t in ((ra, rda, ta), (rb, rdb, tb)):
+        rr, vv = r[inz], rd[inz]
+        vc = -np.sum(rr * vv, axis=-1) / np.maximum(_nrm(rr), 1e-12)
         k = int(np.argmax(vc))
         if vc[k] > out[0]:
-            out = (float(vc[k]), float(t), int(pi[inz][k]), int(pj[inz][k]))
+            out = (float(vc[k]), float(t[inz][k]), int(pi[inz][k]), int(pj[inz][k]))
     return out
 
 
@@ -571,41 +571,40 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
                 if dnn[kk, 1] < gmin[0]:
                     a_, b_ = sorted((kk, int(inn[kk, 1])))
                     gmin = (float(dnn[kk, 1]), float(tc[k]), a_, b_)
-        for k in range(m):
-            keys = np.union1d(pairs_at[k], pairs_at[k + 1])
-            if not len(keys):
-                continue
+        # every (interval, pair) candidate of the chunk at once: pairs near either end
+        nn2 = np.int64(n) * np.int64(n)
+        tagged = [np.int64(k) * nn2 + pairs_at[k + e] for k in range(m) for e in (0, 1)]
+        allk = np.unique(np.concatenate(tagged)) if tagged else np.zeros(0, np.int64)
+        if len(allk):
+            kk_, keys = np.divmod(allk, nn2)
             pi, pj = keys // n, keys % n
-            ra = h[k, pi] - h[k, pj]
-            rb = h[k + 1, pi] - h[k + 1, pj]
+            ra = h[kk_, pi] - h[kk_, pj]
+            rb = h[kk_ + 1, pi] - h[kk_ + 1, pj]
             da, db = _nrm(ra), _nrm(rb)
-            for dd, tk in ((da, tc[k]), (db, tc[k + 1])):
+            ta, tb, dtk = tc[kk_], tc[kk_ + 1], dt[kk_]
+            for dd, tk in ((da, ta), (db, tb)):
                 bad = dd < thr_d
                 if bad.any():
-                    log.add(keys[bad], dd[bad], np.full(int(bad.sum()), tk), np.array(dt[k]))
+                    log.add(keys[bad], dd[bad], tk[bad], dtk[bad])
             chord, _s = _chord_min(ra, rb)
             if av.enabled:
-                closing = _closing(closing, chord, zone, ra, rb, hd[k], hd[k + 1], pi, pj,
-                                   tc[k], tc[k + 1])
-            acheap = _nrm(A[k, pi]) + _nrm(A[k, pj])
-            lb = chord - acheap * dt[k] ** 2 / 8.0
-            und = lb < thr_d
-            if not und.any():
-                continue
-            ui, uj = pi[und], pj[und]
-            nu = len(ui)
-            arel = _nrm(
-                deriv_bound(ref, 2, np.full(nu, tc[k]), np.full(nu, tc[k + 1]), ui, uj)
-            )
-            lb2 = chord[und] - arel * dt[k] ** 2 / 8.0
-            und2 = lb2 < thr_d
-            if und2.any():
-                ev, unp = _refine_pairs(
-                    show, np.full(int(und2.sum()), tc[k]), np.full(int(und2.sum()), tc[k + 1]),
-                    ui[und2], uj[und2], arel[und2], thr_d, log,
+                closing = _closing(
+                    closing, chord, zone, ra, rb, hd[kk_, pi] - hd[kk_, pj],
+                    hd[kk_ + 1, pi] - hd[kk_ + 1, pj], pi, pj, ta, tb,
                 )
-                pair_evals += ev
-                unproven_pairs += unp
+            acheap = _nrm(A[kk_, pi]) + _nrm(A[kk_, pj])
+            cand = np.flatnonzero(chord - acheap * dtk**2 / 8.0 < thr_d)
+            if len(cand):
+                ui, uj = pi[cand], pj[cand]
+                arel = _nrm(deriv_bound(ref, 2, ta[cand], tb[cand], ui, uj))
+                und2 = chord[cand] - arel * dtk[cand] ** 2 / 8.0 < thr_d
+                if und2.any():
+                    ev, unp = _refine_pairs(
+                        show, ta[cand][und2], tb[cand][und2], ui[und2], uj[und2], arel[und2],
+                        thr_d, log,
+                    )
+                    pair_evals += ev
+                    unproven_pairs += unp
         c0 = c1
     report = PreflightReport(show=show.path)
     report.checks += ["min_distance"] + [c.name for c in checks if c.name not in ()]
