@@ -132,3 +132,24 @@ def test_live_checks_against_the_emulator() -> None:
     }, found
     slot = next(f for f in live_checks(show, statuses, asg) if f.check == "slot")
     assert slot.value == pytest.approx(5.0, abs=0.5)
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_ready_emulated_fleet_passes(flavor: str) -> None:
+    """Healthy emulated vehicles of either flavour pass (ArduPilot must be asked for telemetry)."""
+    from showctl.cli.preflight_cmds import gather_statuses
+    from showctl.link.sitl_adapter import emulator_config
+    from sitl import Emulator
+
+    show = _show()
+    cfg = emulator_config(show, flavor=flavor, gps_fix_delay_s=0.2, ekf_ready_delay_s=0.2)
+    emu = Emulator(cfg)
+    ports = emu.ports
+    with emu:
+        statuses, asg = gather_statuses(
+            show, udp=[f"127.0.0.1:{ports[0]}-{ports[-1]}"], timeout_s=3.0, listen_s=2.0
+        )
+    assert sorted(s.autopilot for s in statuses) == [flavor] * 4
+    assert live_checks(show, statuses, asg, flavor=flavor) == []
+    assert sorted(asg.tolist()) == [0, 1, 2, 3]
