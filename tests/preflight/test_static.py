@@ -233,3 +233,52 @@ def test_json_is_strict_even_with_infinite_values(tmp_path: Path) -> None:
     data = json.loads(out.read_text())
     assert data["findings"][0]["value"] == "inf" and data["figures"]["x"] is None
     assert data["figures"]["arr"] == [0, 1, 2] and data["failed"] == ["heartbeat"]
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_3d_shows_agree_with_dense_truth(seed: int) -> None:
+    """Random keyframes + sinusoids, coarse 1 s sampling: nothing missed, nothing invented."""
+    rng = np.random.default_rng(seed)
+    n = 6
+    keys = []
+    for k, t in enumerate((0.0, 6.0, 13.0, 19.0)):
+        keys.append({"t": t, "hold_s": float(rng.uniform(0, 1.5)) if k < 3 else 0.0,
+                     "offsets": rng.uniform([-12, -12, 0], [12, 12, 8], size=(n, 3)).tolist()})
+    raw = _show(
+        drones=n, formations=keys, duration_s=20,
+        motions=[{"kind": "sinusoid", "amplitude_m": rng.uniform(0, 1.5, size=(n, 3)).tolist(),
+                  "period_s": 4, "phase_deg": rng.uniform(0, 360, n).tolist(), "t_start_s": 2,
+                  "t_end_s": 18, "ramp_s": 2}],
+        safety={"max_horizontal_speed_m_s": 4.0, "max_vertical_speed_m_s": 2.0,
+                "max_accel_m_s2": 3.0},
+        controller={"avoidance": {"enabled": False}},
+    )
+    show = load_show_dict(raw)
+    rep = reference_checks(show, dt_s=1.0)
+    t = np.linspace(0, 20, 80001)
+    h, hd, hdd = show.reference.sample(t)
+    tol = 2e-3
+    # pairs
+    iu = np.triu_indices(n, 1)
+    dist = np.linalg.norm(h[:, iu[0]] - h[:, iu[1]], axis=2).min(axis=0)
+    found = {f.drones: f.value for f in rep.findings if f.check == "min_distance"}
+    for a, b, d in zip(iu[0], iu[1], dist, strict=True):
+        key = (int(a) + 1, int(b) + 1)
+        if d < 3.0 - tol:
+            assert key in found and found[key] == pytest.approx(d, abs=tol)
+        elif d > 3.0 + tol:
+            assert key not in found
+    # per-drone peaks
+    for check, q, limit in (
+        ("horizontal_speed", np.hypot(hd[..., 0], hd[..., 1]), 4.0),
+        ("vertical_speed", np.abs(hd[..., 2]), 2.0),
+        ("acceleration", np.linalg.norm(hdd, axis=2), 3.0),
+    ):
+        flagged = {d for f in rep.findings if f.check == check for d in f.drones}
+        peak = q.max(axis=0)
+        for i in range(n):
+            if peak[i] > limit + tol:
+                assert i + 1 in flagged, (check, i, peak[i])
+            elif peak[i] < limit - tol:
+                assert i + 1 not in flagged, (check, i, peak[i])
