@@ -1070,7 +1070,7 @@ class Flight:
                 )
                 rep["metrics_drones"] = [int(i) + 1 for i in np.flatnonzero(ok)]
                 for k2, v2 in dict(m).items():
-                    if k2 in ("steps", "dt_s"):
+                    if k2 in ("steps", "dt_s", "drones"):
                         continue
                     rep[k2] = v2
         return rep

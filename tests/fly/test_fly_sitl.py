@@ -77,7 +77,7 @@ def test_silenced_vehicle_others_finish_and_keep_clear():
         emu.silence(2)
 
     run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", speedup=2.0,
-                   during=silence_mid_show)
+                   during=silence_mid_show, settle_s=20.0)
     assert run.error is None, f"{run.error!r}\n" + "\n".join(run.events)
     assert any("lost" in e for e in run.events)
     assert min_true_distance(run.truth) >= 1.0
@@ -85,7 +85,10 @@ def test_silenced_vehicle_others_finish_and_keep_clear():
     assert run.report["vehicles"][2]["phase"] == "lost"
     assert run.report["metrics_drones"] == [1, 2]
     assert run.report["final_formation_error_m"] <= 0.5
-    _assert_landed_disarmed(run)
+    # the silenced vehicle came down on its own offboard-loss failsafe (PX4: POSCTL, sinking
+    # without RC); whether it then disarms is its autopilot's business, not fly's
+    assert np.all(run.final["landed"]), run.final
+    assert not np.any(run.final["armed"][:2]), run.final
 
 
 @pytest.mark.timeout(60)

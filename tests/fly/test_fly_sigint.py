@@ -1,0 +1,66 @@
+"""Ctrl-C mid-show: a real SIGINT to a real `showctl fly` process; all land and disarm."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from harness import DATA, min_true_distance
+from showctl.link.sitl_adapter import emulator_config
+from showctl.show import load_show
+
+
+def _reader(stream, lines: list[str]) -> None:
+    for line in iter(stream.readline, ""):
+        lines.append(line.rstrip("\n"))
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor):
+    from sitl import Emulator
+
+    show_file = DATA / "triangle_short.yaml"
+    cfg = emulator_config(load_show(show_file), flavor=flavor)
+    with Emulator(cfg) as emu:
+        ports = emu.ports
+        cmd = [sys.executable, "-m", "showctl", "fly", str(show_file),
+               "--udp", f"127.0.0.1:{ports[0]}-{ports[-1]}", "--yes",
+               "--json", str(tmp_path / "report.json")]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=env)
+        lines: list[str] = []
+        th = threading.Thread(target=_reader, args=(proc.stderr, lines), daemon=True)
+        th.start()
+        try:
+            end = time.monotonic() + 60
+            while time.monotonic() < end and not any("show started" in x for x in lines):
+                time.sleep(0.05)
+            assert any("show started" in x for x in lines), "\n".join(lines)
+            time.sleep(3.0)
+            assert emu.snapshot()["armed"].all()
+            proc.send_signal(signal.SIGINT)
+            rc = proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        th.join(5)
+        snap = emu.snapshot()
+        truth = emu.truth()
+    text = "\n".join(lines)
+    assert rc == 130, text
+    assert "hold" in text and "all vehicles disarmed" in text, text
+    assert not np.any(snap["armed"]) and np.all(snap["landed"]), snap
+    assert min_true_distance(truth) >= 1.0
+    modes = set(np.asarray(truth["mode"]).ravel().tolist())
+    assert ("AUTO.LAND" if flavor == "px4" else "LAND") in modes
+    assert (tmp_path / "report.json").exists()
