@@ -1098,9 +1098,7 @@ class Flight:
         self._wait_positions(self.keys, need_local=True)
         from showctl.control import FormationController
 
-        controller = FormationController.from_show(
-            self.show, anchoring=cfg.anchoring, dt_s=self.dt
-        )
+        controller = FormationController.from_show(self.show, anchoring=cfg.anchoring, dt_s=self.dt)
         self.live_checks()
         if not cfg.yes:
             ask = cfg.confirm

@@ -58,8 +58,12 @@ def emulator_config(
     if n > show.n:
         k = np.arange(n - show.n)
         extra_rows = np.stack(
-            [slots[:, 0].min() + 5.0 * k, np.full(len(k), slots[:, 1].min() - 10.0),
-             np.zeros(len(k))], axis=1,
+            [
+                slots[:, 0].min() + 5.0 * k,
+                np.full(len(k), slots[:, 1].min() - 10.0),
+                np.zeros(len(k)),
+            ],
+            axis=1,
         )
         slots = np.vstack([slots, extra_rows])
     origin = show.origin
@@ -78,7 +82,11 @@ def emulator_config(
 
 @contextlib.contextmanager
 def start_emulator(
-    show: Any, *, count: int = 0, flavor: str = "px4", signing_key: str | None = None,
+    show: Any,
+    *,
+    count: int = 0,
+    flavor: str = "px4",
+    signing_key: str | None = None,
     **extra: Any,
 ) -> Iterator[list[str]]:
     """Run the emulator for the show; yields the ``--udp`` specs (loopback) to fly against."""

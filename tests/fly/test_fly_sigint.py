@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 import pytest
+from flyharness import DATA, min_true_distance
 
-from harness import DATA, min_true_distance
 from showctl.link.sitl_adapter import emulator_config
 from showctl.show import load_show
 
@@ -31,12 +31,22 @@ def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor):
     cfg = emulator_config(load_show(show_file), flavor=flavor)
     with Emulator(cfg) as emu:
         ports = emu.ports
-        cmd = [sys.executable, "-m", "showctl", "fly", str(show_file),
-               "--udp", f"127.0.0.1:{ports[0]}-{ports[-1]}", "--yes",
-               "--json", str(tmp_path / "report.json")]
+        cmd = [
+            sys.executable,
+            "-m",
+            "showctl",
+            "fly",
+            str(show_file),
+            "--udp",
+            f"127.0.0.1:{ports[0]}-{ports[-1]}",
+            "--yes",
+            "--json",
+            str(tmp_path / "report.json"),
+        ]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                env=env)
+        proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        )
         lines: list[str] = []
         th = threading.Thread(target=_reader, args=(proc.stderr, lines), daemon=True)
         th.start()

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from flyharness import DATA, fly_sitl, min_true_distance
 
-from harness import DATA, fly_sitl, min_true_distance
 from showctl.errors import LinkError, SafetyError
 from showctl.fly import FlyConfig
 from showctl.show import load_show
@@ -46,8 +46,13 @@ def test_triangle_px4_real_time(tmp_path):
 
 @pytest.mark.timeout(120)
 def test_triangle_ardupilot_with_signing_both_sides():
-    run = fly_sitl(DATA / "triangle_short.yaml", flavor="ardupilot", speedup=2.0,
-                   signing_key_vehicles=KEY, signing_key_fly=KEY)
+    run = fly_sitl(
+        DATA / "triangle_short.yaml",
+        flavor="ardupilot",
+        speedup=2.0,
+        signing_key_vehicles=KEY,
+        signing_key_fly=KEY,
+    )
     _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
     # ArduPilot shows the LED colour sent with LED_CONTROL (red from t = 6 s)
     assert tuple(run.final["rgb"][0]) == (255, 0, 0)
@@ -64,8 +69,12 @@ def test_grid25_flies_to_completion(flavor):
 def test_twenty_percent_loss_each_way_completes_safely():
     from sitl import FaultConfig
 
-    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", speedup=2.0,
-                   faults=FaultConfig(loss_up=0.2, loss_down=0.2))
+    run = fly_sitl(
+        DATA / "triangle_short.yaml",
+        flavor="px4",
+        speedup=2.0,
+        faults=FaultConfig(loss_up=0.2, loss_down=0.2),
+    )
     _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
     assert run.report["messages_lost"] > 0
 
@@ -76,8 +85,13 @@ def test_silenced_vehicle_others_finish_and_keep_clear():
         emu.wait_until(lambda: flight.backend is not None, 60)
         emu.silence(2)
 
-    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", speedup=2.0,
-                   during=silence_mid_show, settle_s=20.0)
+    run = fly_sitl(
+        DATA / "triangle_short.yaml",
+        flavor="px4",
+        speedup=2.0,
+        during=silence_mid_show,
+        settle_s=20.0,
+    )
     assert run.error is None, f"{run.error!r}\n" + "\n".join(run.events)
     assert any("lost" in e for e in run.events)
     assert min_true_distance(run.truth) >= 1.0
@@ -94,8 +108,13 @@ def test_silenced_vehicle_others_finish_and_keep_clear():
 @pytest.mark.timeout(60)
 def test_wrong_signing_key_refused_before_arming():
     cfg = FlyConfig(discover_timeout_s=4.0)
-    run = fly_sitl(DATA / "triangle_short.yaml", flavor="ardupilot", config=cfg,
-                   signing_key_vehicles=KEY, signing_key_fly=OTHER_KEY)
+    run = fly_sitl(
+        DATA / "triangle_short.yaml",
+        flavor="ardupilot",
+        config=cfg,
+        signing_key_vehicles=KEY,
+        signing_key_fly=OTHER_KEY,
+    )
     assert isinstance(run.error, LinkError)
     assert "signature" in str(run.error) and "--signing-key" in str(run.error)
     assert not np.any(np.asarray(run.truth["armed"]))
@@ -106,8 +125,12 @@ def test_missing_vehicle_refused_and_named():
     cfg = FlyConfig(discover_timeout_s=3.0)
     from sitl import FaultConfig
 
-    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", config=cfg,
-                   faults=FaultConfig(silent_at_s={1: 0.0}))
+    run = fly_sitl(
+        DATA / "triangle_short.yaml",
+        flavor="px4",
+        config=cfg,
+        faults=FaultConfig(silent_at_s={1: 0.0}),
+    )
     assert isinstance(run.error, LinkError)
     assert "discovery timed out" in str(run.error) and "2 of the 3" in str(run.error)
     assert not np.any(np.asarray(run.truth["armed"]))
@@ -129,8 +152,13 @@ def test_vehicle_far_from_its_slot_refused():
 @pytest.mark.timeout(60)
 def test_no_gps_fix_refused_with_reason():
     cfg = FlyConfig(position_timeout_s=4.0)
-    run = fly_sitl(DATA / "triangle_short.yaml", flavor="ardupilot", config=cfg,
-                   gps_fix_delay_s=1e6, ekf_ready_delay_s=1e6)
+    run = fly_sitl(
+        DATA / "triangle_short.yaml",
+        flavor="ardupilot",
+        config=cfg,
+        gps_fix_delay_s=1e6,
+        ekf_ready_delay_s=1e6,
+    )
     assert isinstance(run.error, SafetyError)
     assert "refusing to arm" in str(run.error) and "GPS" in str(run.error)
     assert not np.any(np.asarray(run.truth["armed"]))
@@ -145,8 +173,7 @@ def test_geofence_breach_lands_the_vehicle():
         emu.wait_until(lambda: any("geofence" in e for e in flight.events), 30)
         emu.faults.wind = np.zeros(3)
 
-    run = fly_sitl(DATA / "triangle_fence.yaml", flavor="ardupilot", speedup=2.0,
-                   during=blow_east)
+    run = fly_sitl(DATA / "triangle_fence.yaml", flavor="ardupilot", speedup=2.0, during=blow_east)
     assert any("geofence breach" in e and "landing it" in e for e in run.events), run.events
     assert "LAND" in set(np.asarray(run.truth["mode"]).ravel().tolist())
     _assert_landed_disarmed(run)

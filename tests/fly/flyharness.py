@@ -66,8 +66,7 @@ def fly_sitl(
     from sitl import Emulator
 
     show = load_show(show_file)
-    cfg = emulator_config(show, count=count, flavor=flavor, signing_key=signing_key_vehicles,
-                          **emu)
+    cfg = emulator_config(show, count=count, flavor=flavor, signing_key=signing_key_vehicles, **emu)
     events: list[str] = []
     fc = config or FlyConfig()
     fc.yes = True
@@ -78,9 +77,13 @@ def fly_sitl(
         ports = emulator.ports
         # with emulator speedup, fly runs on the emulator's clock (sim seconds), honestly
         clock = emulator.sim_time if cfg.speedup != 1.0 else None
-        fleet = open_fleet(udp=[f"127.0.0.1:{ports[0]}-{ports[-1]}"],
-                           signing_key=signing_key_fly, flavor=fleet_flavor, log_dir=log_dir,
-                           clock=clock)
+        fleet = open_fleet(
+            udp=[f"127.0.0.1:{ports[0]}-{ports[-1]}"],
+            signing_key=signing_key_fly,
+            flavor=fleet_flavor,
+            log_dir=log_dir,
+            clock=clock,
+        )
         flight = Flight(show, fleet, fc, AbortSignal())
         th = None
         if during is not None:
