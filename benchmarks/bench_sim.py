@@ -63,21 +63,27 @@ def grid_show(n: int, seed: int = 0) -> Any:
     return load_show_dict(raw, path=f"<bench {n}>")
 
 
-def time_loop(show: Any, steps: int, dt: float) -> dict[str, float]:
+def time_loop(show: Any, steps: int, dt: float, reps: int) -> dict[str, float]:
+    """Best and median wall time per step over ``reps`` runs of the same ``steps`` window."""
     ctrl = FormationController.from_show(show, dt_s=dt)
     ctrl.reference = BlockReference(show.reference, t0_s=0.0, dt_s=dt)  # as simulate does
-    be = DoubleIntegratorBackend(show.initial_enu_m, dt_s=dt)
+    per_step = []
     pairs_active = 0
-    t0 = time.perf_counter()
-    for k in range(steps):
-        pos, vel = be.states()
-        sp = ctrl.step(k * dt, pos, vel, dt)
-        be.send(sp)
-        if ctrl.last is not None:
-            pairs_active += len(ctrl.last.pairs_in_range)
-    wall = time.perf_counter() - t0
-    return {"wall_s": wall, "s_per_step": wall / steps, "pairs_in_range_per_step":
-            pairs_active / steps, "pair_list_rebuilds": ctrl.pair_rebuilds}
+    for _ in range(reps):
+        ctrl.reset()
+        be = DoubleIntegratorBackend(show.initial_enu_m, dt_s=dt)
+        pairs_active = 0
+        t0 = time.perf_counter()
+        for k in range(steps):
+            pos, vel = be.states()
+            sp = ctrl.step(k * dt, pos, vel, dt)
+            be.send(sp)
+            if ctrl.last is not None:
+                pairs_active += int(ctrl.last.in_range.sum())
+        per_step.append((time.perf_counter() - t0) / steps)
+    return {"s_per_step": float(min(per_step)), "median_s_per_step": float(np.median(per_step)),
+            "pairs_in_range_per_step": pairs_active / steps,
+            "pair_list_rebuilds_per_run": ctrl.pair_rebuilds}
 
 
 def dense_law_step(p: LawParams, lap_dense: np.ndarray, pos: np.ndarray, vel: np.ndarray,
@@ -140,23 +146,30 @@ def main() -> None:
     args = ap.parse_args()
     dt = 0.02
     sizes = [10, 100, 1000, 2000, 5000]
-    budget = 2e5 if args.quick else 2e6  # drone-steps per measurement
+    budget = 2e5 if args.quick else 2e6  # drone-steps per size
+    # Every size flies the same window of its show, t in [0, 4 s) (the grid still compact, the
+    # avoidance term active), repeated until the budget is spent; the best run is reported (the
+    # machine is shared: the median is given too).
+    steps = 200
     rows = []
     for n in sizes:
         show = grid_show(n)
-        steps = int(min(3000, max(50, budget / n)))
-        loop = time_loop(show, steps, dt)
+        reps = int(max(1, min(50, budget / (n * steps))))
+        loop = time_loop(show, steps, dt, reps)
         t0 = time.perf_counter()
         sim = simulate(show, dt_s=dt, duration_s=steps * dt, record_every=10**9)
         sim_wall = time.perf_counter() - t0
         row: dict[str, Any] = {
             "n": n,
             "steps": steps,
+            "reps": reps,
             "loop_drone_steps_per_s": n / loop["s_per_step"],
             "loop_s_per_step": loop["s_per_step"],
-            "simulate_drone_steps_per_s": n * steps / sim_wall,
+            "loop_median_s_per_step": loop["median_s_per_step"],
+            "simulate_drone_steps_per_s": n * steps / sim.metrics["wall_s"],
+            "simulate_wall_s_incl_setup": sim_wall,
             "pairs_in_range_per_step": loop["pairs_in_range_per_step"],
-            "pair_list_rebuilds": loop["pair_list_rebuilds"],
+            "pair_list_rebuilds_per_run": loop["pair_list_rebuilds_per_run"],
             "min_distance_m": sim.metrics["min_inter_drone_distance_m"],
             "peak_avoidance_accel_m_s2": sim.metrics["peak_avoidance_accel_m_s2"],
         }
@@ -189,6 +202,8 @@ def main() -> None:
     }
     r1000 = next(r for r in rows if r["n"] == 1000)
     out["meets_speed_target_at_1000"] = r1000["loop_drone_steps_per_s"] >= 2e6
+    out["growth_exponent_simulate_1000_5000"] = fit_exponent(
+        [r["n"] for r in big], [r["n"] / r["simulate_drone_steps_per_s"] for r in big])
     out["meets_growth_target"] = out["growth_exponent_loop_1000_5000"] <= 1.2
     out["ten_minute_1000_drone_show_at_50hz_s"] = 30000 * r1000["loop_s_per_step"]
     print(json.dumps(out, indent=2))

@@ -16,13 +16,15 @@ import json
 import multiprocessing as mp
 import socket
 import time
+from typing import Any
 
 from sitl import Emulator, EmulatorConfig, free_udp_ports
 
 _LPN, _HB = 32, 0
 
 
-def _receiver(ports: list[int], duration_s: float, out: mp.Queue, ready: mp.Event) -> None:  # type: ignore[type-arg]
+def _receiver(ports: list[int], duration_s: float, out: Any, ready: Any) -> None:
+    """Child process: count the datagrams arriving on ``ports`` per message id."""
     import selectors
 
     sel = selectors.DefaultSelector()

@@ -178,16 +178,16 @@ class FlightMonitor:
             step = math.sqrt(float((np.square(mv) @ _ONES3).max()))
         # exact for this step's chords (2 step) and while drones stay within skin / 2
         self._radius = base + self.skin_m
-        self._set_pairs(
-            cKDTree(pos).query_pairs(self._radius + 2.0 * step, output_type="ndarray")
-        )
+        tree = cKDTree(pos, balanced_tree=False, compact_nodes=False)  # faster to build
+        self._set_pairs(tree.query_pairs(self._radius + 2.0 * step, output_type="ndarray"))
         self._list_pos = pos.copy()
 
     def _set_pairs(self, pairs: np.ndarray) -> None:
         self._pairs = pairs
         k = pairs.shape[0]
-        self._diff = sp.csr_matrix(
-            (np.tile([1.0, -1.0], k), (np.repeat(np.arange(k), 2), pairs.reshape(-1))),
+        self._diff = sp.csr_matrix(  # row k: +1 at i, -1 at j (built directly, O(K))
+            (np.tile([1.0, -1.0], k), np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1),
+             np.arange(0, 2 * k + 1, 2, dtype=np.int64)),
             shape=(k, self.n),
         )
         self._r_prev = None

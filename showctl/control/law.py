@@ -224,20 +224,21 @@ class PairSet:
 
     pairs: np.ndarray
     diff: sp.csr_matrix
-    scatter: sp.csr_matrix
-    touch: sp.csr_matrix
+    scatter: sp.csc_matrix
+    touch: sp.csc_matrix
 
     @classmethod
     def build(cls, pairs: np.ndarray, n: int) -> PairSet:
-        """Incidence matrices of ``(K, 2)`` pairs among ``n`` drones."""
-        pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        """Incidence matrices of ``(K, 2)`` pairs among ``n`` drones (O(K), no sorting)."""
+        pr = np.ascontiguousarray(np.asarray(pairs, dtype=np.int64).reshape(-1, 2))
         k = pr.shape[0]
-        rows = np.repeat(np.arange(k), 2)
-        cols = pr.reshape(-1)
-        vals = np.tile([1.0, -1.0], k)
-        diff = sp.csr_matrix((vals, (rows, cols)), shape=(k, n))
-        scatter = sp.csr_matrix(diff.T)
-        touch = abs(scatter).tocsr()
+        indptr = np.arange(0, 2 * k + 1, 2, dtype=np.int64)
+        indices = pr.reshape(-1)
+        signed = np.tile(np.array([1.0, -1.0]), k)
+        diff = sp.csr_matrix((signed, indices, indptr), shape=(k, n))
+        # The transposes share the structure: CSC views of the same arrays.
+        scatter = sp.csc_matrix((signed, indices, indptr), shape=(n, k))
+        touch = sp.csc_matrix((np.ones(2 * k), indices, indptr), shape=(n, k))
         return cls(pr, diff, scatter, touch)
 
 
@@ -563,7 +564,8 @@ class FormationController:
                 return self._pairs
         n = pos.shape[0]
         if all_finite:
-            pairs = cKDTree(pos).query_pairs(av.d + skin, output_type="ndarray")
+            tree = cKDTree(pos, balanced_tree=False, compact_nodes=False)  # faster to build
+            pairs = tree.query_pairs(av.d + skin, output_type="ndarray")
             self._pairs, self._pairs_pos = PairSet.build(pairs, n), pos.copy()
             ps = self._pairs
         else:  # lost positions cannot be obstacles; no caching while any is missing

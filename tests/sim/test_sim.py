@@ -104,3 +104,27 @@ def test_unstable_gains_refused_before_flying(paper: object) -> None:
     show = load_show_dict(raw)
     with pytest.raises(GainError, match="do not stabilise"):
         simulate(show, dt_s=0.02)
+
+
+def test_block_reference_is_the_reference() -> None:
+    from showctl.sim import BlockReference
+
+    show = load_show(SHOWS / "paper_sinusoid.yaml")
+    ref = show.reference
+    blk = BlockReference(ref, t0_s=0.0, dt_s=0.02, block=7)
+    for k in (0, 1, 6, 7, 8, 500, 1999, 3):
+        t = 0.02 * k
+        for a, b in zip(blk.state(t), ref.state(t), strict=True):
+            assert np.allclose(a, b, rtol=0, atol=1e-12)
+    off = blk.h(0.013)  # off the grid: falls through
+    assert np.allclose(off, ref.h(0.013))
+
+
+def test_recording_decimation_keeps_metrics(paper: object) -> None:
+    full = simulate(paper, dt_s=0.02, duration_s=5.0)
+    dec = simulate(paper, dt_s=0.02, duration_s=5.0, record_every=7)
+    assert full.t_s.size == 251 and dec.t_s.size == 250 // 7 + 2
+    assert dec.t_s[-1] == pytest.approx(5.0)
+    for k in ("min_inter_drone_distance_m", "time_to_formation_s", "mean_control_effort"):
+        assert dec.metrics[k] == full.metrics[k]
+    assert np.allclose(dec.pos[-1], full.pos[-1])
