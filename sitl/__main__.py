@@ -81,7 +81,9 @@ def load_show_starts(path: str) -> np.ndarray:
     try:
         arr = [list(map(float, r)) for r in rows]
     except (TypeError, ValueError):
-        raise CliError(f"--show: {path}: start positions must be [x, y] or [x, y, z] numbers") from None
+        raise CliError(
+            f"--show: {path}: start positions must be [x, y] or [x, y, z] numbers"
+        ) from None
     if not arr or any(len(r) not in (2, 3) for r in arr):
         raise CliError(f"--show: {path}: start positions must be [x, y] or [x, y, z] rows")
     out = np.zeros((len(arr), 3))
@@ -141,7 +143,9 @@ def config_from_args(ns: argparse.Namespace) -> EmulatorConfig:
         except ValueError:
             raise CliError("--signing-key: expected 64 hex digits") from None
         if len(key) != 32:
-            raise CliError(f"--signing-key: expected 64 hex digits (32 bytes), got {len(key)} bytes")
+            raise CliError(
+                f"--signing-key: expected 64 hex digits (32 bytes), got {len(key)} bytes"
+            )
     n = ns.vehicles
     start = None
     rng = np.random.default_rng(ns.seed)

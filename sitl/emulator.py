@@ -340,7 +340,9 @@ class Emulator:
             self.stream_default[k] = 1.0 / hz if hz > 0 else np.inf
         self.interval = np.tile(self.stream_default, (n, 1))
         phase = self.rng.random((n, len(_STREAM_NAMES)))
-        self.next_due = np.where(np.isfinite(self.interval), phase * np.minimum(self.interval, 1.0), np.inf)
+        self.next_due = np.where(
+            np.isfinite(self.interval), phase * np.minimum(self.interval, 1.0), np.inf
+        )
         self._msg_ids = {
             name: getattr(mavc, f"MAVLINK_MSG_ID_{name}") for name in _STREAM_NAMES
         }
@@ -490,7 +492,8 @@ class Emulator:
     def _build_links(self) -> None:
         c = self.cfg
         for i in range(self.n):
-            setup_signing(self.senders[i], c.signing_key, int(self.network[i]) if c.shared_port is not None else 0)
+            link_id = int(self.network[i]) if c.shared_port is not None else 0
+            setup_signing(self.senders[i], c.signing_key, link_id)
         self._link_specs: list[tuple[str, list[int], int]] = []
         if c.tcp_base_port is not None:
             for i in range(self.n):
@@ -513,8 +516,7 @@ class Emulator:
                 link = TcpServerLink(members, parser, c.host, port)
             else:
                 link = UdpLink(members, parser, c.host, port)
-            link.rejected = 0  # type: ignore[attr-defined]
-            link.by_sysid = {int(self.sysid[i]): i for i in members}  # type: ignore[attr-defined]
+            link.by_sysid = {int(self.sysid[i]): i for i in members}
             self.links.append(link)
             for i in members:
                 self.link_of[i] = link
@@ -598,7 +600,7 @@ class Emulator:
         mtype = m.get_type()
         if mtype == "BAD_DATA":
             if "signature" in str(getattr(m, "reason", "")).lower():
-                link.rejected += 1  # type: ignore[attr-defined]
+                link.rejected += 1
             return
         if self.faults.has_delay:
             self._later(self.faults.delay_s(), lambda: self._dispatch(link, m))
@@ -608,7 +610,7 @@ class Emulator:
     def _dispatch(self, link: Link, m: Any) -> None:
         self.stats["msgs_in"] += 1
         target = getattr(m, "target_system", None)
-        by_sysid: dict[int, int] = link.by_sysid  # type: ignore[attr-defined]
+        by_sysid = link.by_sysid
         if target is None or target == 0:
             targets = list(link.vehicles)
         else:
@@ -729,8 +731,9 @@ class Emulator:
             self.gps_fs_done[i] = True
             if self.armed[i] and not self.ground[i]:
                 if not self.px4:
-                    self._text(int(i), mavc.MAV_SEVERITY_CRITICAL, "EKF Failsafe: changed to LAND Mode")
-                self._set_mode(int(i), self.flavor.mode_index("AUTO.LAND" if self.px4 else "LAND"), t)
+                    self._text(int(i), mavc.MAV_SEVERITY_CRITICAL,
+                               "EKF Failsafe: changed to LAND Mode")
+                self._set_mode(int(i), self._land_mode(), t)
                 self.failsafe[i] = True
         batt = (self.faults.battery_at_s <= t) & ~self.batt_fs_done
         for i in np.nonzero(batt)[0]:
@@ -738,9 +741,10 @@ class Emulator:
             self.battery[i] = min(self.battery[i], 0.08)
             if not self.px4:
                 v = self._voltage()[i]
-                self._text(int(i), mavc.MAV_SEVERITY_CRITICAL, f"Battery 1 is critical {v:.2f}V used 3000 mAh")
+                self._text(int(i), mavc.MAV_SEVERITY_CRITICAL,
+                           f"Battery 1 is critical {v:.2f}V used 3000 mAh")
             if self.armed[i] and not self.ground[i]:
-                self._set_mode(int(i), self.flavor.mode_index("AUTO.LAND" if self.px4 else "LAND"), t)
+                self._set_mode(int(i), self._land_mode(), t)
                 self.failsafe[i] = True
 
     def _command(self, t: float) -> Command:
@@ -942,7 +946,8 @@ class Emulator:
         else:
             landed = g & (~armed | ~self.has_flown | (self.ground_t >= 1.0))
             disarm_land = armed & landing_beh & g & (self.ground_t >= 2.0)
-            disarm_idle = armed & g & ~self.takeoff_active & (self.ground_t >= self._p("DISARM_DELAY"))
+            disarm_idle = (armed & g & ~self.takeoff_active
+                           & (self.ground_t >= self._p("DISARM_DELAY")))
             disarm = disarm_land | disarm_idle
         in_air = ~landed
         ls = np.where(landed, mavc.MAV_LANDED_STATE_ON_GROUND, mavc.MAV_LANDED_STATE_IN_AIR)
@@ -950,7 +955,8 @@ class Emulator:
         ls = np.where(in_air & landing_beh & armed, mavc.MAV_LANDED_STATE_LANDING, ls)
         self.landed_state = ls.astype(np.int64)
         if not self.px4:
-            for i in np.nonzero(landing_beh & g & armed & (self.ground_t > 0) & (self.ground_t <= 0.0101))[0]:
+            touchdown = landing_beh & g & armed & (self.ground_t > 0) & (self.ground_t <= 0.0101)
+            for i in np.nonzero(touchdown)[0]:
                 self._text(int(i), mavc.MAV_SEVERITY_INFO,
                            f"SIM Hit ground at {abs(self._touchdown_v(int(i))):.6f} m/s")
         for i in np.nonzero(disarm)[0]:
@@ -981,6 +987,13 @@ class Emulator:
             self.sp_valid[i] = False  # GUIDED starts by holding
         if old != idx and self.flavor.heartbeat_on_mode_change:
             self._send(i, self._msg_heartbeat(i))
+
+    def _land_mode(self) -> int:
+        return self.flavor.mode_index("AUTO.LAND" if self.px4 else "LAND")
+
+    def _unknown_result(self) -> int:
+        """Result for an unknown mode / message: PX4 UNSUPPORTED, ArduPilot FAILED."""
+        return int(mavc.MAV_RESULT_UNSUPPORTED if self.px4 else mavc.MAV_RESULT_FAILED)
 
     def _rtl_alt(self) -> float:
         p = self.params[0]
@@ -1059,7 +1072,9 @@ class Emulator:
         return reasons
 
     def _ready_array(self) -> np.ndarray:
-        return np.array([self._px4_ready(i) for i in range(self.n)]) if self.px4 else self.ekf_ok.copy()
+        if self.px4:
+            return np.array([self._px4_ready(i) for i in range(self.n)])
+        return self.ekf_ok.copy()
 
     # ------------------------------------------------------------------ geodetic
     def _geodetic(self) -> np.ndarray:
@@ -1088,8 +1103,9 @@ class Emulator:
             name = self.stream_names[k]
             idx = np.nonzero(due[:, k])[0]
             iv = self.interval[idx, k]
+            # keep the schedule (a late tick is made up at the next one) unless far behind
             nd = self.next_due[idx, k] + iv
-            nd = np.where(nd <= t, t + iv, nd)
+            nd = np.where(nd <= t - 0.25, t + iv, nd)
             self.next_due[idx, k] = nd
             build = _BUILDERS[name]
             for i in idx:
@@ -1117,9 +1133,7 @@ class Emulator:
         else:
             iv = interval_us * 1e-6
         self.interval[i, k] = iv
-        self.next_due[i, k] = self.t + (iv if np.isfinite(iv) else np.inf) if np.isfinite(iv) else np.inf
-        if np.isfinite(iv):
-            self.next_due[i, k] = self.t
+        self.next_due[i, k] = self.t if np.isfinite(iv) else np.inf
         return True
 
     # ------------------------------------------------------------------ message builders
@@ -1157,7 +1171,8 @@ class Emulator:
             | s.MAV_SYS_STATUS_SENSOR_3D_MAG | s.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
             | s.MAV_SYS_STATUS_SENSOR_GPS | s.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
             | s.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | s.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-            | s.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | s.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+            | s.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | s.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
             | s.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | s.MAV_SYS_STATUS_AHRS
             | s.MAV_SYS_STATUS_SENSOR_BATTERY | s.MAV_SYS_STATUS_PREARM_CHECK
         )
@@ -1191,7 +1206,8 @@ class Emulator:
         return mavc.MAVLink_battery_status_message(
             0, mavc.MAV_BATTERY_FUNCTION_ALL, mavc.MAV_BATTERY_TYPE_LIPO, 32767, volts,
             1500 if self.armed[i] else 50, int((1 - self.battery[i]) * 3300), -1, rem, 0,
-            mavc.MAV_BATTERY_CHARGE_STATE_OK if rem > 15 else mavc.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+            (mavc.MAV_BATTERY_CHARGE_STATE_OK if rem > 15
+             else mavc.MAV_BATTERY_CHARGE_STATE_CRITICAL),
         )
 
     def _msg_gps_raw(self, i: int) -> Any:
@@ -1381,7 +1397,7 @@ class Emulator:
     def _request_mode(self, i: int, cmd: int, idx: int | None, m: Any) -> None:
         t = self.t
         if idx is None:
-            self._ack(i, cmd, mavc.MAV_RESULT_UNSUPPORTED if self.px4 else mavc.MAV_RESULT_FAILED, m)
+            self._ack(i, cmd, self._unknown_result(), m)
             return
         name = self.flavor.mode_names[idx]
         if self.px4:
@@ -1402,7 +1418,8 @@ class Emulator:
         needs_pos = spec.behaviour not in (Behaviour.SINK,)
         if self.armed[i] and needs_pos and not self.ekf_ok[i]:
             self._ack(i, cmd, mavc.MAV_RESULT_FAILED, m)
-            self._text(i, mavc.MAV_SEVERITY_WARNING, f"Mode change to {name} failed: requires position")
+            self._text(i, mavc.MAV_SEVERITY_WARNING,
+                       f"Mode change to {name} failed: requires position")
             return
         self._ack(i, cmd, mavc.MAV_RESULT_ACCEPTED, m)
         if int(self.mode[i]) != idx:
@@ -1464,7 +1481,7 @@ class Emulator:
         msg_id = int(p[0])
         build = _ON_REQUEST.get(msg_id)
         if build is None:
-            self._ack(i, cmd, mavc.MAV_RESULT_UNSUPPORTED if self.px4 else mavc.MAV_RESULT_FAILED, m)
+            self._ack(i, cmd, self._unknown_result(), m)
             return
         msg = build(self, i)
         if msg is None:
@@ -1479,7 +1496,8 @@ class Emulator:
 
     def _c_get_home(self, i: int, cmd: int, p: list[float], m: Any) -> None:
         msg = self._msg_home(i)
-        self._ack(i, cmd, mavc.MAV_RESULT_ACCEPTED if msg is not None else mavc.MAV_RESULT_FAILED, m)
+        ok = msg is not None
+        self._ack(i, cmd, mavc.MAV_RESULT_ACCEPTED if ok else mavc.MAV_RESULT_FAILED, m)
         if msg is not None:
             self._send(i, msg)
 

@@ -134,7 +134,9 @@ class Flavor:
         """Index of the mode with this ``custom_mode`` or None if the flavour has no such mode."""
         return self._by_custom.get(int(custom_mode))
 
-    def mode_from_command(self, base_mode: float, custom_main: float, custom_sub: float) -> int | None:
+    def mode_from_command(
+        self, base_mode: float, custom_main: float, custom_sub: float
+    ) -> int | None:
         """Mode index asked for by MAV_CMD_DO_SET_MODE params 1-3 (None: unknown mode)."""
         raise NotImplementedError
 
@@ -160,7 +162,8 @@ class PX4Flavor(Flavor):
     autopilot = mavc.MAV_AUTOPILOT_PX4
     dialect = mavc
     modes = (
-        ModeSpec("MANUAL", px4_custom_mode(1), Behaviour.SINK, mavc.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED),
+        ModeSpec("MANUAL", px4_custom_mode(1), Behaviour.SINK,
+                 mavc.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED),
         ModeSpec("ALTCTL", px4_custom_mode(2), Behaviour.SINK, _MANUAL_FLAGS),
         ModeSpec("POSCTL", px4_custom_mode(3), Behaviour.SINK, _MANUAL_FLAGS),
         ModeSpec("AUTO.READY", px4_custom_mode(4, 1), Behaviour.HOLD, _AUTO_FLAGS),
@@ -246,7 +249,9 @@ class PX4Flavor(Flavor):
 
     ARM_DENIED_TEXT = "Arming denied: Resolve system health failures first"
 
-    def mode_from_command(self, base_mode: float, custom_main: float, custom_sub: float) -> int | None:
+    def mode_from_command(
+        self, base_mode: float, custom_main: float, custom_sub: float
+    ) -> int | None:
         if not int(base_mode) & mavc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return None
         main, sub = int(custom_main), int(custom_sub)
@@ -366,7 +371,9 @@ class ArduPilotFlavor(Flavor):
     TEXT_WAIT_HOME = "AHRS: waiting for home"
     TEXT_NEED_POS = "Need Position Estimate"
 
-    def mode_from_command(self, base_mode: float, custom_main: float, custom_sub: float) -> int | None:
+    def mode_from_command(
+        self, base_mode: float, custom_main: float, custom_sub: float
+    ) -> int | None:
         if not int(base_mode) & mavc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return None
         return self.mode_from_custom(int(custom_main))

@@ -120,6 +120,10 @@ class Link:
         self.bytes_out = 0
         self.bytes_in = 0
         self.send_errors = 0
+        #: messages ignored for a missing or bad signature
+        self.rejected = 0
+        #: sysid -> vehicle index for routing
+        self.by_sysid: dict[int, int] = {}
 
     def fileno_list(self) -> list[socket.socket]:
         """Sockets to watch for reading."""

@@ -113,7 +113,8 @@ def write_truth(path: str | Path, hist: dict[str, Any]) -> Path:
             )
             for k, t in enumerate(hist["t_s"]):
                 for i in range(len(hist["sysid"])):
-                    pos, vel, rgb = hist["pos_enu_m"][k, i], hist["vel_enu_m_s"][k, i], hist["rgb"][k, i]
+                    pos, vel = hist["pos_enu_m"][k, i], hist["vel_enu_m_s"][k, i]
+                    rgb = hist["rgb"][k, i]
                     w.writerow(
                         [f"{t:.3f}", i, int(hist["sysid"][i]), *(f"{x:.3f}" for x in pos),
                          *(f"{x:.3f}" for x in vel), int(hist["armed"][k, i]), hist["mode"][k, i],
@@ -123,5 +124,6 @@ def write_truth(path: str | Path, hist: dict[str, Any]) -> Path:
         return p
     if p.suffix.lower() != ".npz":
         p = p.with_suffix(p.suffix + ".npz") if p.suffix else p.with_suffix(".npz")
-    np.savez_compressed(p, **{k: np.asarray(v) for k, v in hist.items()})
+    arrays: dict[str, Any] = {k: np.asarray(v) for k, v in hist.items()}
+    np.savez_compressed(p, **arrays)
     return p

@@ -154,7 +154,8 @@ def control_accel(state: VehicleState, cmd: Command, params: VehicleParams) -> n
     v_des = _limit_velocity(v_des, params)
     track = cmd.use_pos | cmd.use_vel
     a_ff = np.where(cmd.use_acc, cmd.acc_enu_m_s2, 0.0)
-    a = np.where(track, a_ff + (v_des - v) / params.tau_s, np.where(cmd.use_acc, a_ff, -v / params.tau_s))
+    a_free = np.where(cmd.use_acc, a_ff, -v / params.tau_s)
+    a = np.where(track, a_ff + (v_des - v) / params.tau_s, a_free)
     a = _clip_norm_xy(a, params.max_accel_xy_m_s2)
     a[:, 2] = np.clip(a[:, 2], -params.max_accel_z_m_s2, params.max_accel_z_m_s2)
     return a

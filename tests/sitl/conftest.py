@@ -17,7 +17,9 @@ def emu_factory() -> Iterator[Callable[..., tuple[Emulator, list[Gcs]]]]:
     started: list[Emulator] = []
     clients: list[Gcs] = []
 
-    def make(n: int = 1, flavor: str = "px4", gcs: int = 1, **kw: Any) -> tuple[Emulator, list[Gcs]]:
+    def make(
+        n: int = 1, flavor: str = "px4", gcs: int = 1, **kw: Any
+    ) -> tuple[Emulator, list[Gcs]]:
         if "shared_port" in kw and kw["shared_port"] is None:
             kw.pop("shared_port")
         if "shared_port" not in kw and "tcp_base_port" not in kw:

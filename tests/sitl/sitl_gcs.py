@@ -10,7 +10,6 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavc
 
 
-
 class Gcs:
     """A pymavlink client (sysid 255, compid 190) listening on one UDP port."""
 
@@ -23,7 +22,8 @@ class Gcs:
 
     @property
     def mav(self) -> Any:
-        """The connection's MAVLink object (mavutil swaps it for MAVLink 2 on the first v2 frame)."""
+        """The connection's MAVLink object (mavutil swaps it for MAVLink 2 at the first v2
+        frame)."""
         return self.conn.mav
 
     def close(self) -> None:

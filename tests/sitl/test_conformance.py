@@ -21,7 +21,8 @@ from sitl import Emulator, EmulatorConfig, free_tcp_ports, free_udp_ports
 TRACES = Path("/work/shared/traces")
 PX4_TRACE = TRACES / "px4-1.16-sih-offboard.tlog"
 AP_TRACE = TRACES / "arducopter-4.7-sitl-guided.tlog"
-SPEEDUP = 4.0
+SPEEDUP = 4.0  # ArduPilot: few streams
+PX4_SPEEDUP = 2.0  # PX4 streams ~600 messages/s unasked: keep the wall rate moderate
 
 
 @dataclass
@@ -110,7 +111,7 @@ def test_px4_trace_conformance():
     trace = load_trace(PX4_TRACE)
     port = free_udp_ports(1)[0]
     cfg = EmulatorConfig(
-        n_vehicles=1, flavor="px4", base_port=port, speedup=SPEEDUP, gps_fix_delay_s=1.5,
+        n_vehicles=1, flavor="px4", base_port=port, speedup=PX4_SPEEDUP, gps_fix_delay_s=1.5,
         ekf_ready_delay_s=3.0, home=(47.397742, 8.545594, 488.0),
     )
     emu = Emulator(cfg)

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavc
-
 from sitl_gcs import px4_mode
 
 ARM = mavc.MAV_CMD_COMPONENT_ARM_DISARM
@@ -27,7 +26,7 @@ def test_heartbeats_from_every_sysid_on_own_ports(emu_factory):
         assert px4_mode(hb) == (4, 3)  # boots in AUTO.LOITER
     # each vehicle has its own local origin: LOCAL_POSITION_NED near 0 for all, GLOBAL differs
     lat = []
-    for k, g in enumerate(gcs):
+    for g in gcs:
         lp = g.wait("LOCAL_POSITION_NED", lambda m: True, 2.0)
         gp = g.wait("GLOBAL_POSITION_INT", lambda m: True, 2.0)
         assert abs(lp.x) < 0.01 and abs(lp.y) < 0.01
