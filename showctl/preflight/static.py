@@ -58,7 +58,7 @@ TOL = 1e-3
 """Tolerance in the check's unit (m, m/s, m/s^2) within which a limit counts as met."""
 SUBDIV = 8
 MAX_LEVELS = 6
-CHUNK = 64
+CHUNK = 32
 NAV_SPEED_EPS_M_S = 0.1
 """Horizontal speed below which a drone counts as not moving sideways, m/s."""
 MAX_POLISH = 400
