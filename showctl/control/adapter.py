@@ -80,9 +80,30 @@ def gain_report_for_show(
         if not spec.alpha > 0:
             return verify_gains(1.0, 1.0, None, spec, dt_s=dt_s, source="auto")
         integral = c.k3 is not None
-        d = design_gains(spec, integral=integral, bandwidth_rad_s=bandwidth_rad_s)
-        return verify_gains(d.k1, d.k2, d.k3, spec, dt_s=dt_s, source="auto",
-                            condition=d.condition)
+        w = float(bandwidth_rad_s)
+        d = design_gains(spec, integral=integral, bandwidth_rad_s=w)
+        rep = verify_gains(d.k1, d.k2, d.k3, spec, dt_s=dt_s, source="auto",
+                           condition=d.condition)
+        # The Riccati design is proven for any bandwidth; the sampled loop is not. When the
+        # fastest mode (lambda_max) is too fast for dt, lower the bandwidth until it is stable.
+        tries = 0
+
+        def too_fast(r: GainReport) -> bool:
+            # margin: the fastest mode's velocity gain per tick below 1 (instability at ~2)
+            return dt_s is not None and spec.lambda_max_abs * r.k2 * dt_s > 1.0
+
+        while (not rep.stable or too_fast(rep)) and dt_s is not None and tries < 40:
+            w *= 0.7
+            tries += 1
+            d = design_gains(spec, integral=integral, bandwidth_rad_s=w)
+            rep = verify_gains(d.k1, d.k2, d.k3, spec, dt_s=dt_s, source="auto",
+                               condition=d.condition)
+        if tries and rep.stable:
+            rep = replace(rep, notes=rep.notes + (
+                f"design bandwidth lowered from {bandwidth_rad_s:g} to {w:.3g} rad/s so that "
+                f"the loop sampled at dt = {dt_s:g} s is stable (lambda_max / alpha = "
+                f"{spec.lambda_max_abs / spec.alpha:.3g})",))
+        return rep
     return verify_gains(float(c.k1), float(c.k2), c.k3, spec, dt_s=dt_s, source="show file")
 
 

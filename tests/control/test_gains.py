@@ -164,3 +164,28 @@ def test_pinned_spectrum_all_modes() -> None:
     assert spec.alpha == pytest.approx(1.0)  # lower triangular: eigenvalues 1, 1, 1, 1, 1
     d = design_gains(spec)
     assert verify_gains(d.k1, d.k2, None, spec).stable
+
+
+def test_auto_design_respects_the_sampled_loop() -> None:
+    """Unanchored knn graph: alpha small, lambda_max large; c = 1/(2 alpha) gains would be
+    unstable at 50 Hz, so the design lowers its bandwidth (still proven in continuous time)."""
+    from types import SimpleNamespace
+
+    from showctl.control.adapter import gain_report_for_show
+    from showctl.show.model import AnchoringSpec
+
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0, 60, (400, 3))
+    edges = np.argwhere(adjacency(400, "knn", k=6, formation_enu_m=pts).toarray() > 0)
+    show = SimpleNamespace(
+        n=400, edges0=edges, graph=SimpleNamespace(kind="knn"),
+        controller=SimpleNamespace(gains="auto", k1=None, k2=None, k3=None,
+                                   anchoring=AnchoringSpec(enabled=False)),
+    )
+    spec = spectrum(laplacian(adjacency(400, "explicit", edges0=edges)))
+    naive = design_gains(spec)
+    assert not verify_gains(naive.k1, naive.k2, None, spec, dt_s=0.02).stable
+    rep = gain_report_for_show(show, dt_s=0.02)
+    assert rep.stable and rep.source == "auto"
+    assert any("bandwidth lowered" in n for n in rep.notes)
+    assert spec.lambda_max_abs * rep.k2 * 0.02 <= 1.0
