@@ -24,7 +24,7 @@ motions:
     period_s: 10
     phase_deg: [0, 120, 240]
     t_start_s: 10
-    ramp_s: 2
+    ramp_s: 3                # 3 s envelope ramps keep the peak reference accel < 4 m/s^2
 duration_s: 40
 altitude_m: 5
 safety:
