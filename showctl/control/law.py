@@ -53,6 +53,8 @@ from showctl.backend import Setpoints
 
 _GOLDEN = math.pi * (3.0 - math.sqrt(5.0))
 _ONES3 = np.ones(3)
+# v @ _TURN_RIGHT = v x z_hat = [v_y, -v_x, 0]
+_TURN_RIGHT = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -285,12 +287,12 @@ def pair_forces(
     gap = np.maximum(rho, av.rho_min + av.floor_m) - av.rho_min
     scale = np.where(inr, av.b / (rho * gap * gap), 0.0)
     rep = np.asarray(ps.scatter @ (r * scale[:, None]))
-    tan = np.zeros((n, 3))
     if av.delta != 0.0:
         w = av.delta * (ps.touch @ inr.astype(float))
         # delta (v_i x z_hat) = delta [v_y, -v_x, 0], once per pair in range
-        tan[:, 0] = w * vel_enu_m_s[:, 1]
-        tan[:, 1] = -w * vel_enu_m_s[:, 0]
+        tan = (vel_enu_m_s @ _TURN_RIGHT) * w[:, None]
+    else:
+        tan = np.zeros((n, 3))
     return rep, tan, inr
 
 
@@ -302,6 +304,10 @@ def _sat_rows(
     Returns the result (``x`` itself when nothing exceeds) and whether anything changed.
     Limits may be ``inf``.
     """
+    bound = float(np.abs(x).max(initial=0.0))
+    b2 = bound * bound  # then |xy|^2 <= 2 b2, |z| <= bound, |x|^2 <= 3 b2
+    if 2.0 * b2 <= h_max * h_max and bound <= v_max and 3.0 * b2 <= tot_max * tot_max:
+        return x, False  # every component small: nothing can exceed (one reduction)
     xy2 = x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1]
     z = x[:, 2]
     n2 = xy2 + z * z
@@ -466,7 +472,8 @@ def evaluate_law(
         rep = tan = np.zeros_like(u_c)
         in_range = np.zeros(0, dtype=bool)
         cands = np.zeros((0, 2), dtype=np.int64)
-    raw = u_c + ff + rep + tan
+    raw = u_c + rep if not params.feedforward else u_c + ff + rep
+    raw += tan
     acc, v_cmd = saturate(raw, vel_enu_m_s, dt_s, params.limits)
     sat = None
     if params.k3 is not None:  # needed for conditional integration only
