@@ -193,16 +193,30 @@ class FlightMonitor:
         self._r_prev = None
 
     def _pair_distances(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        i, j = self._pairs[:, 0], self._pairs[:, 1]
+        """``(i, j, distance within the step)`` of the listed pairs that can matter.
+
+        A pair's chord minimum is at least ``d1 - D`` (``d1`` its distance now, ``D`` twice the
+        largest displacement of any drone this step). Only pairs with ``d1 < T + D``, ``T =
+        max(min d1, rho_min)``, can be the step's minimum or a collision, so the closest approach
+        is computed for those alone.
+        """
         assert self._diff is not None
         r1 = np.asarray(self._diff @ pos)  # q_i - q_j for every listed pair
         r0 = self._r_prev
         if r0 is None and self._prev is not None:
             r0 = np.asarray(self._diff @ self._prev)
         self._r_prev = r1
-        if r0 is None:
-            return i, j, np.sqrt(np.square(r1) @ _ONES3)
-        return i, j, closest_approach(r0, r1)
+        d1sq = np.square(r1) @ _ONES3
+        if d1sq.size == 0:
+            return self._pairs[:0, 0], self._pairs[:0, 1], d1sq
+        if r0 is None or self._prev is None:
+            return self._pairs[:, 0], self._pairs[:, 1], np.sqrt(d1sq)
+        mv = pos - self._prev
+        big_d = 2.0 * math.sqrt(float((np.square(mv) @ _ONES3).max()))
+        thr = max(math.sqrt(float(d1sq.min())), self.rho_min_m) + big_d
+        sel = np.flatnonzero(d1sq < thr * thr)
+        dist = closest_approach(np.take(r0, sel, axis=0), np.take(r1, sel, axis=0))
+        return np.take(self._pairs[:, 0], sel), np.take(self._pairs[:, 1], sel), dist
 
     def _distances(self, t_s: float, pos: np.ndarray) -> float:
         """Smallest pair distance within the step ending at this frame (exact)."""
