@@ -183,7 +183,7 @@ def write_trajectory(path: Path, result: Any) -> None:
 
 def _fmt(v: Any) -> str:
     if v is None:
-        return "never" if v is None else str(v)
+        return "-"
     if isinstance(v, bool):
         return str(v)
     if isinstance(v, int):
@@ -201,7 +201,8 @@ def metrics_table(metrics: dict[str, Any], paper: tuple[str, dict[str, float]] |
     head = ["metric", "measured"] + ([paper[0]] if paper else [])
     rows = [head]
     for key, label in METRIC_LABELS:
-        row = [label, _fmt(metrics.get(key))]
+        val = metrics.get(key)
+        row = [label, "never" if (val is None and key == "time_to_formation_s") else _fmt(val)]
         if paper:
             pv = paper[1].get(key)
             row.append("-" if pv is None else _fmt(float(pv)))
@@ -475,7 +476,7 @@ def run_sweep(
         line = [_fmt(v) if not isinstance(v, str) else v for v in r["values"].values()]
         line += [_fmt(r["min_inter_drone_distance_m"]), _fmt(r["final_formation_error_m"]),
                  _fmt(r["mean_control_effort"]), _fmt(r["collisions"]),
-                 _fmt(r["time_to_formation_s"])]
+                 "never" if r["time_to_formation_s"] is None else _fmt(r["time_to_formation_s"])]
         if is_paper_b:
             pb = r.get("paper")
             line += (["-", "-", "-"] if pb is None else
