@@ -45,33 +45,36 @@ def test_sends_almost_nothing_unasked_until_asked(emu_factory):
 
 @pytest.mark.timeout(40)
 def test_arm_refused_until_ekf_then_guided_takeoff_and_velocity(emu_factory):
-    emu, (g,) = emu_factory(flavor="ardupilot", gps_fix_delay_s=1.0, ekf_ready_delay_s=3.0)
+    emu, (g,) = emu_factory(flavor="ardupilot", gps_fix_delay_s=2.0, ekf_ready_delay_s=5.0,
+                            speedup=2.0)
     assert g.ack(1, SET_MODE, CUSTOM, GUIDED) == 0  # accepted while disarmed without position
     assert g.heartbeat(1).custom_mode == GUIDED
+    assert emu.sim_time() < 2.0
     assert g.ack(1, ARM, 1) == mavc.MAV_RESULT_FAILED
     txt = g.wait("STATUSTEXT", lambda m: m.text.startswith("Arm: "), 2.0)
-    assert txt is not None
-    assert emu.wait_until(lambda: emu.sim_time() > 1.2, 3.0)
+    assert txt is not None and txt.text == "Arm: AHRS: waiting for home"
+    assert emu.wait_until(lambda: emu.sim_time() > 2.2, 3.0)
     g.drain()
     assert g.ack(1, ARM, 1) == mavc.MAV_RESULT_FAILED
     assert g.wait("STATUSTEXT", lambda m: m.text == "Arm: Need Position Estimate", 2.0)
-    assert emu.wait_until(lambda: emu.sim_time() > 3.1, 4.0)
+    assert emu.wait_until(lambda: emu.sim_time() > 5.1, 4.0)
     assert g.ack(1, ARM, 1) == 0
     assert g.wait("STATUSTEXT", lambda m: m.text == "Arming motors", 2.0)
     assert g.ack(1, mavc.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == 0
     assert emu.wait_until(lambda: emu.vehicles[0].pos_enu_m[2] > 2.85, 10.0)
     # velocity 2 m/s east (mask 3527) in LOCAL_NED
-    g.stream_for(3.0, lambda: g.velocity(1, 0.0, 2.0, 0.0))
+    g.stream_for(2.0, lambda: g.velocity(1, 0.0, 2.0, 0.0))
     v = emu.vehicles[0].vel_enu_m_s
     assert v[0] == pytest.approx(2.0, abs=0.1) and abs(v[1]) < 0.05
     # GUID_TIMEOUT (3 s) without setpoints: brakes and holds, stays GUIDED
-    g.collect(2.0)
+    t_last = emu.sim_time()
+    assert emu.wait_until(lambda: emu.sim_time() > t_last + 2.5, 3.0)
     assert emu.vehicles[0].vel_enu_m_s[0] > 1.5  # still going before the timeout
-    g.collect(3.5)
+    assert emu.wait_until(lambda: emu.sim_time() > t_last + 7.0, 4.0)
     assert np.linalg.norm(emu.vehicles[0].vel_enu_m_s) < 0.1
     assert emu.vehicles[0].mode == "GUIDED"
     p = emu.vehicles[0].pos_enu_m
-    g.collect(1.0)
+    assert emu.wait_until(lambda: emu.sim_time() > t_last + 8.0, 2.0)
     assert np.linalg.norm(emu.vehicles[0].pos_enu_m - p) < 0.15
     # LAND: descends, "Disarming motors" after touchdown
     assert g.ack(1, SET_MODE, CUSTOM, LAND) == 0
