@@ -9,6 +9,7 @@ grid neighbour is inside d at the start (the avoidance term is active). Measured
 * ``dense``: a plain dense N x N numpy version of the same law (pairwise (N, N, 3) differences,
   dense Laplacian product), for N <= 1000 (5000 would need ~0.6 GB per (N, N, 3) array);
 
+(wall clock, best of repeats, and process CPU time, which discounts waiting for a shared core),
 plus the peak traced memory of a run (tracemalloc) and the fitted growth exponent of the time per
 step against N between 1000 and 5000. Prints one JSON object.
 
@@ -68,12 +69,14 @@ def time_loop(show: Any, steps: int, dt: float, reps: int) -> dict[str, float]:
     ctrl = FormationController.from_show(show, dt_s=dt)
     ctrl.reference = BlockReference(show.reference, t0_s=0.0, dt_s=dt)  # as simulate does
     per_step = []
+    cpu_per_step = []
     pairs_active = 0
     for _ in range(reps):
         ctrl.reset()
         be = DoubleIntegratorBackend(show.initial_enu_m, dt_s=dt)
         pairs_active = 0
         t0 = time.perf_counter()
+        c0 = time.process_time()
         for k in range(steps):
             pos, vel = be.states()
             sp = ctrl.step(k * dt, pos, vel, dt)
@@ -81,7 +84,9 @@ def time_loop(show: Any, steps: int, dt: float, reps: int) -> dict[str, float]:
             if ctrl.last is not None:
                 pairs_active += int(ctrl.last.in_range.sum())
         per_step.append((time.perf_counter() - t0) / steps)
+        cpu_per_step.append((time.process_time() - c0) / steps)
     return {"s_per_step": float(min(per_step)), "median_s_per_step": float(np.median(per_step)),
+            "cpu_s_per_step": float(min(cpu_per_step)),
             "pairs_in_range_per_step": pairs_active / steps,
             "pair_list_rebuilds_per_run": ctrl.pair_rebuilds}
 
@@ -166,6 +171,7 @@ def main() -> None:
             "loop_drone_steps_per_s": n / loop["s_per_step"],
             "loop_s_per_step": loop["s_per_step"],
             "loop_median_s_per_step": loop["median_s_per_step"],
+            "loop_cpu_drone_steps_per_s": n / loop["cpu_s_per_step"],
             "simulate_drone_steps_per_s": n * steps / sim.metrics["wall_s"],
             "simulate_wall_s_incl_setup": sim_wall,
             "pairs_in_range_per_step": loop["pairs_in_range_per_step"],
@@ -202,6 +208,7 @@ def main() -> None:
     }
     r1000 = next(r for r in rows if r["n"] == 1000)
     out["meets_speed_target_at_1000"] = r1000["loop_drone_steps_per_s"] >= 2e6
+    out["meets_speed_target_at_1000_cpu_time"] = r1000["loop_cpu_drone_steps_per_s"] >= 2e6
     out["growth_exponent_simulate_1000_5000"] = fit_exponent(
         [r["n"] for r in big], [r["n"] / r["simulate_drone_steps_per_s"] for r in big])
     out["meets_growth_target"] = out["growth_exponent_loop_1000_5000"] <= 1.2

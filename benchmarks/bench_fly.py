@@ -1,0 +1,183 @@
+"""How many vehicles `fly` streams at 20 Hz from one core with loop period p99 < 60 ms.
+
+The emulator (``python -m sitl``) runs as a separate process pinned to another core; fly runs in
+this process pinned to one core, against it over loopback UDP, exactly as it flies real vehicles
+(discovery, telemetry requests, offsets, arming, takeoff, the show clock, landing). For each N the
+show is a grid of N drones (4 m spacing) that expands by 20 % and holds, 10 s of show clock.
+
+Prints one JSON object: per N the loop period p50/p99/max during the show, messages received and
+lost, and ``max_vehicles_p99_under_60ms`` for the pymavlink backend (and the MAVSDK backend's
+figure when ``--mavsdk`` is given and that backend is available).
+
+Usage::
+
+    python benchmarks/bench_fly.py [--sizes 50,100,200,250,300] [--flavor px4] [--rate 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def grid_show_yaml(n: int, spacing_m: float = 4.0, duration_s: float = 10.0) -> str:
+    """A show of ``n`` drones on a grid that expands by 20 % over 6 s and holds."""
+    cols = math.ceil(math.sqrt(n))
+    k = np.arange(n)
+    xy = np.stack([(k % cols) * spacing_m, (k // cols) * spacing_m], axis=1)
+    xy -= xy.mean(axis=0)
+
+    def rows(scale: float) -> str:
+        return "\n".join(f"        - [{x * scale:.3f}, {y * scale:.3f}, 0]" for x, y in xy)
+
+    return f"""version: 1
+name: bench grid {n}
+drones: {n}
+initial:
+{rows(1.0).replace("        - ", "  - ")}
+graph: {{kind: knn, k: 6}}
+controller:
+  gains: auto
+  avoidance: {{enabled: true, b: 10, rho_min: 1.5, d: 3.0, delta: 1.0}}
+  anchoring: {{enabled: true, k_p: 1.0, pinned: all}}
+limits: {{max_speed_m_s: 5, max_accel_m_s2: 3, max_vertical_speed_m_s: 2}}
+altitude_m: 5
+formations:
+  - t: 0
+    hold_s: 1
+    offsets:
+{rows(1.0)}
+  - t: 7
+    offsets:
+{rows(1.2)}
+duration_s: {duration_s}
+safety:
+  min_distance_m: 1.5
+"""
+
+
+def _free_block(n: int) -> int:
+    from sitl import free_udp_ports
+
+    return free_udp_ports(n)[0]
+
+
+def run_one(n: int, *, flavor: str, rate_hz: float, fly_core: int | None,
+            emu_core: int | None, verbose: bool = False) -> dict[str, Any]:
+    """Fly one N-drone show against a separate emulator process; return the figures."""
+    from showctl.fly import Flight, FlyConfig, open_fleet
+    from showctl.show import load_show
+
+    tmp = Path(tempfile.mkdtemp(prefix=f"bench_fly_{n}_"))
+    show_file = tmp / "show.yaml"
+    show_file.write_text(grid_show_yaml(n))
+    show = load_show(show_file)
+    networks = max(1, math.ceil(n / 250))
+    if networks == 1:
+        port = _free_block(n)
+        emu_args = ["--port", str(port)]
+        udp = [f"127.0.0.1:{port}-{port + n - 1}"]
+    else:
+        port = _free_block(networks)
+        emu_args = ["--shared-port", str(port), "--networks", str(networks)]
+        udp = [f"127.0.0.1:{port + k}" for k in range(networks)]
+    cmd = [sys.executable, "-m", "sitl", "--vehicles", str(n), "--flavor", flavor,
+           "--show", str(show_file), "--gps-fix-delay", "1", "--ekf-ready-delay", "2",
+           "--quiet", *emu_args]
+    emu = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        if emu_core is not None:
+            os.sched_setaffinity(emu.pid, {emu_core})
+        time.sleep(0.5)
+        if emu.poll() is not None:
+            err = emu.stderr.read() if emu.stderr else ""
+            return {"vehicles": n, "outcome": f"emulator failed: {err.strip()}"}
+        fleet = open_fleet(udp=udp, flavor="auto")
+        t_start = time.monotonic()
+
+        def echo(text: str) -> None:
+            if verbose:
+                print(f"[{time.monotonic() - t_start:7.2f}] {text[:200]}", file=sys.stderr)
+
+        cfg = FlyConfig(rate_hz=rate_hz, yes=True, echo=echo,
+                        discover_timeout_s=30.0, land_timeout_s=90.0)
+        t0 = time.monotonic()
+        try:
+            rep = Flight(show, fleet, cfg).run()
+            outcome = rep.get("outcome")
+        except Exception as exc:  # noqa: BLE001 - a benchmark reports failures as data
+            rep, outcome = {}, f"error: {exc}"
+        finally:
+            fleet.close()
+        wall = time.monotonic() - t0
+    finally:
+        emu.send_signal(signal.SIGINT)
+        try:
+            emu.wait(15)
+        except subprocess.TimeoutExpired:
+            emu.kill()
+            emu.wait()
+    return {
+        "vehicles": n,
+        "networks": networks,
+        "outcome": outcome,
+        "loop_period_p50_ms": rep.get("loop_period_p50_ms"),
+        "loop_period_p99_ms": rep.get("loop_period_p99_ms"),
+        "loop_period_max_ms": rep.get("loop_period_max_ms"),
+        "messages_received": rep.get("messages_received"),
+        "messages_lost": rep.get("messages_lost"),
+        "collisions": rep.get("collisions"),
+        "final_formation_error_m": rep.get("final_formation_error_m"),
+        "wall_s": wall,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="50,100,200,250,300")
+    ap.add_argument("--flavor", default="px4", choices=["px4", "ardupilot"])
+    ap.add_argument("--rate", type=float, default=20.0)
+    ap.add_argument("--p99-limit-ms", type=float, default=60.0)
+    ap.add_argument("--verbose", action="store_true", help="print fly's progress to stderr")
+    args = ap.parse_args()
+    cores = sorted(os.sched_getaffinity(0))
+    fly_core = cores[0]
+    emu_core = cores[1] if len(cores) > 1 else None
+    os.sched_setaffinity(0, {fly_core})
+    results = []
+    for n in (int(x) for x in args.sizes.split(",")):
+        r = run_one(n, flavor=args.flavor, rate_hz=args.rate, fly_core=fly_core,
+                    emu_core=emu_core, verbose=args.verbose)
+        results.append(r)
+        print(json.dumps(r), file=sys.stderr)
+    ok = [r["vehicles"] for r in results
+          if r["outcome"] == "completed" and r["loop_period_p99_ms"] is not None
+          and r["loop_period_p99_ms"] < args.p99_limit_ms]
+    out = {
+        "benchmark": "fly",
+        "backend": "pymavlink",
+        "flavor": args.flavor,
+        "rate_hz": args.rate,
+        "fly_core": fly_core,
+        "emulator_core": emu_core,
+        "p99_limit_ms": args.p99_limit_ms,
+        "max_vehicles_p99_under_60ms": max(ok) if ok else 0,
+        "mavsdk_backend": "not measured: the MAVSDK backend is not implemented (see report)",
+        "runs": results,
+    }
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
