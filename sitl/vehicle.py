@@ -16,9 +16,12 @@ A command may use, per axis, a position target ``p_c``, a velocity ``v_c`` and a
     a     = a_c                                               if only an acceleration is used
     a     = -v / tau_s                                        if nothing is used (brake)
 
-then ``|a_xy| <= max_accel_xy``, ``|a_z| <= max_accel_z``; an external disturbance (wind) is added;
-semi-implicit Euler: ``v += a dt``, speed limits on ``v`` (horizontal norm and vertical up/down),
-``p += v dt``. Motors off (``active`` False): free fall, ``a = (0, 0, -g)``. Ground contact at
+then ``|a_xy| <= max_accel_xy``, ``|a_z| <= max_accel_z``; an external disturbance (wind) is added
+and held over the step (zero-order hold): ``v' = v + a dt``, speed limits on ``v'`` (horizontal
+norm and vertical up/down), ``p' = p + (v + v') dt / 2``. Without saturation this is the exact
+solution for an acceleration held over the step (``p + v dt + a dt^2 / 2``), the same as
+showctl's in-process simulator, so both integrate the same inputs identically.
+Motors off (``active`` False): free fall, ``a = (0, 0, -g)``. Ground contact at
 ``z = 0``: ``z`` and downward ``v_z`` are clipped and horizontal velocity stops while on the ground.
 
 :func:`step` is a pure function (arrays in, new arrays out) so it can be compared with other
@@ -186,7 +189,7 @@ def step(
     Returns
     -------
     VehicleState
-        The state after the step (semi-implicit Euler, ground contact at z = 0).
+        The state after the step (zero-order hold on the acceleration, ground contact at z = 0).
     """
     p, v = state.pos_enu_m, state.vel_enu_m_s
     a = control_accel(state, cmd, params)
@@ -197,7 +200,7 @@ def step(
         a = a + np.where(active[:, None], disturbance_enu_m_s2, 0.0)
     v_new = v + a * dt_s
     v_new = np.where(active[:, None], _limit_velocity(v_new, params), v_new)
-    p_new = p + v_new * dt_s
+    p_new = p + 0.5 * (v + v_new) * dt_s
     ground = p_new[:, 2] <= 0.0
     if np.any(ground):
         p_new[ground, 2] = 0.0

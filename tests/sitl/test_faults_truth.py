@@ -102,3 +102,31 @@ def test_wind_gps_loss_battery_failsafe_and_truth_file(emu_factory, tmp_path):
     assert len(text) > 3 * 10
     hist = emu.truth()
     assert hist["pos_enu_m"].shape[1:] == (3, 3) and hist["mode"].shape[1] == 3
+
+
+def test_integrator_matches_showctl_simulator_on_the_same_inputs():
+    """Acceleration-only inputs within the limits: sitl's step and showctl's
+    DoubleIntegratorBackend give the same trajectory."""
+    sim = pytest.importorskip("showctl.sim")
+    backend_mod = pytest.importorskip("showctl.backend")
+    rng = np.random.default_rng(1)
+    n, dt = 4, 0.01
+    p0 = rng.uniform(-5, 5, (n, 3)) + [0, 0, 20.0]
+    v0 = rng.uniform(-1, 1, (n, 3))
+    ref = sim.DoubleIntegratorBackend(p0, v0, dt_s=dt)
+    s = VehicleState(p0.copy(), v0.copy())
+    params = VehicleParams(max_speed_xy_m_s=100.0, max_speed_up_m_s=100.0,
+                           max_speed_down_m_s=100.0, max_accel_xy_m_s2=100.0,
+                           max_accel_z_m_s2=100.0)
+    cmd = Command.hold(n)
+    cmd.active[:] = True
+    cmd.use_acc[:] = True
+    for k in range(300):
+        a = np.stack([np.sin(0.01 * k + np.arange(n)), np.cos(0.02 * k) * np.ones(n),
+                      0.3 * np.ones(n)], axis=1)
+        cmd.acc_enu_m_s2 = a
+        s = step(s, cmd, dt, params)
+        ref.send(backend_mod.Setpoints(accel_enu_m_s2=a, vel_enu_m_s=np.zeros((n, 3))))
+    pos, vel = ref.states()
+    np.testing.assert_allclose(s.pos_enu_m, pos, atol=1e-9)
+    np.testing.assert_allclose(s.vel_enu_m_s, vel, atol=1e-9)

@@ -153,3 +153,61 @@ def test_px4_type_mask_is_per_axis(emu_factory):
     g.stream_for(1.0, lambda: g.setpoint(1, 3135, acc=(0.0, 1.0, 0.0)))
     v1 = emu.vehicles[0].vel_enu_m_s
     assert v1[0] - v0[0] > 0.7  # east accelerating ~1 m/s^2
+
+
+@pytest.mark.timeout(40)
+def test_params_command_int_timesync_body_frame_and_rtl(emu_factory):
+    import struct
+
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3, speedup=2.0)
+    # PX4 encodes INT32 parameters bytewise in the float field
+    g.mav.param_request_read_send(1, 1, b"COM_OBL_RC_ACT", -1)
+    pv = g.wait("PARAM_VALUE", lambda m: m.param_id == "COM_OBL_RC_ACT", 2.0)
+    assert pv.param_type == mavc.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 0
+    g.mav.param_set_send(1, 1, b"RTL_RETURN_ALT", 6.0, mavc.MAV_PARAM_TYPE_REAL32)
+    assert g.wait("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT", 2.0).param_value == 6.0
+    five = struct.unpack("<f", struct.pack("<i", 5))[0]
+    g.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", five, mavc.MAV_PARAM_TYPE_INT32)
+    g.wait("PARAM_VALUE", lambda m: m.param_id == "COM_OBL_RC_ACT", 2.0)
+    assert emu.vehicles[0].params["COM_OBL_RC_ACT"] == 5.0
+    # TIMESYNC request is answered with our ts1
+    g.mav.timesync_send(0, 123456789)
+    ts = g.wait("TIMESYNC", lambda m: m.ts1 == 123456789 and m.tc1 != 0, 2.0)
+    assert ts is not None
+    # COMMAND_INT works like COMMAND_LONG (takeoff; x, y, z carry params 5-7)
+    assert g.ack(1, ARM, 1) == 0
+    g.mav.command_int_send(1, 1, mavc.MAV_FRAME_GLOBAL, mavc.MAV_CMD_NAV_TAKEOFF, 0, 0,
+                           math.nan, 0, 0, math.nan, 0, 0, math.nan)
+    assert g.wait("COMMAND_ACK", lambda m: m.command == mavc.MAV_CMD_NAV_TAKEOFF, 2.0).result == 0
+    assert emu.wait_until(lambda: emu.vehicles[0].mode == "AUTO.LOITER", 10.0)
+    # BODY_NED: yaw to east (90 deg), then body-forward velocity flies east
+    yaw_mask = 3527 & ~mavc.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    g.stream_for(1.2, lambda: g.mav.set_position_target_local_ned_send(
+        0, 1, 1, mavc.MAV_FRAME_LOCAL_NED, yaw_mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.pi / 2, 0))
+    assert [a.result for a in g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
+    g.stream_for(1.0, lambda: g.mav.set_position_target_local_ned_send(
+        0, 1, 1, mavc.MAV_FRAME_LOCAL_NED, yaw_mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.pi / 2, 0))
+    g.stream_for(2.0, lambda: g.velocity(1, 2.0, 0.0, 0.0, frame=mavc.MAV_FRAME_BODY_NED))
+    v = emu.vehicles[0].vel_enu_m_s
+    assert v[0] == pytest.approx(2.0, abs=0.2) and abs(v[1]) < 0.2  # east, not north
+    att = g.latest("ATTITUDE")
+    assert att.yaw == pytest.approx(math.pi / 2, abs=0.05)
+    # RTL: back home and land (RTL_RETURN_ALT set to 6 m above)
+    assert g.ack(1, mavc.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
+    assert emu.wait_until(lambda: not emu.vehicles[0].armed, 15.0)
+    home = emu.start_enu_m[0]
+    assert np.linalg.norm(emu.vehicles[0].pos_enu_m[:2] - home[:2]) < 1.0
+
+
+@pytest.mark.timeout(30)
+def test_showctl_sitl_wrapper_bad_flag_is_one_line():
+    import subprocess
+    import sys
+
+    code = "from showctl.cli import main; main()"
+    r = subprocess.run([sys.executable, "-c", code, "sitl", "--home", "1"], capture_output=True,
+                       text=True, timeout=25)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--home" in lines[0] and "Traceback" not in r.stderr
