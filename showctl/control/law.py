@@ -206,11 +206,10 @@ def consensus_accel(
 
 @dataclass(frozen=True)
 class PairSet:
-    """Candidate pairs with their signed incidence matrices (built once per neighbour search).
+    """Candidate pairs with their signed incidence matrix (built once per neighbour search).
 
-    ``rel = diff @ pos`` gives ``q_i - q_j`` for every pair in one sparse product, and
-    ``scatter @ f`` adds ``f_k`` to drone i and subtracts it from drone j, so the per-step work
-    is a handful of array operations whatever the number of pairs.
+    ``diff @ pos`` gives ``q_i - q_j`` for every pair in one sparse product; the forces of the
+    pairs inside d are then scattered with ``numpy.bincount``.
 
     Attributes
     ----------
@@ -218,16 +217,10 @@ class PairSet:
         ``(K, 2)`` int ``(i, j)``.
     diff
         ``(K, N)`` sparse, +1 at ``(k, i)``, -1 at ``(k, j)``.
-    scatter
-        ``(N, K)`` sparse, ``diff^T``.
-    touch
-        ``(N, K)`` sparse, ``|diff^T|`` (counts pairs per drone).
     """
 
     pairs: np.ndarray
     diff: sp.csr_matrix
-    scatter: sp.csc_matrix
-    touch: sp.csc_matrix
 
     @classmethod
     def build(cls, pairs: np.ndarray, n: int) -> PairSet:
@@ -237,11 +230,7 @@ class PairSet:
         indptr = np.arange(0, 2 * k + 1, 2, dtype=np.int64)
         indices = pr.reshape(-1)
         signed = np.tile(np.array([1.0, -1.0]), k)
-        diff = sp.csr_matrix((signed, indices, indptr), shape=(k, n))
-        # The transposes share the structure: CSC views of the same arrays.
-        scatter = sp.csc_matrix((signed, indices, indptr), shape=(n, k))
-        touch = sp.csc_matrix((np.ones(2 * k), indices, indptr), shape=(n, k))
-        return cls(pr, diff, scatter, touch)
+        return cls(pr, sp.csr_matrix((signed, indices, indptr), shape=(k, n)))
 
 
 def pair_forces(
@@ -271,24 +260,33 @@ def pair_forces(
     """
     n = pos_enu_m.shape[0]
     ps = pairs if isinstance(pairs, PairSet) else PairSet.build(pairs, n)
-    if ps.pairs.shape[0] == 0:
-        z = np.zeros((n, 3))
-        return z, z.copy(), np.zeros(0, dtype=bool)
-    r = np.asarray(ps.diff @ pos_enu_m)  # (K, 3) q_i - q_j
-    rho2 = np.square(r) @ _ONES3
-    inr = rho2 < av.d * av.d
+    k = ps.pairs.shape[0]
+    inr = np.zeros(k, dtype=bool)
+    rep = np.zeros((n, 3))
+    if k == 0:
+        return rep, np.zeros((n, 3)), inr
+    r_all = np.asarray(ps.diff @ pos_enu_m)  # (K, 3) q_i - q_j, one sparse product
+    rho2_all = np.square(r_all) @ _ONES3
+    sel = np.flatnonzero(rho2_all < av.d * av.d)  # the switch: only pairs inside d act
+    if sel.size == 0:
+        return rep, np.zeros((n, 3)), inr
+    inr[sel] = True
+    i = np.take(ps.pairs[:, 0], sel)
+    j = np.take(ps.pairs[:, 1], sel)
+    r = np.take(r_all, sel, axis=0)
+    rho2 = np.take(rho2_all, sel)
     if float(rho2.min()) < 1e-18:  # coincident drones: a fixed, antisymmetric direction
         co = np.flatnonzero(rho2 < 1e-18)
-        i, j = ps.pairs[co, 0], ps.pairs[co, 1]
-        ang = _GOLDEN * (i * 7919 + j).astype(float)
+        ang = _GOLDEN * (i[co] * 7919 + j[co]).astype(float)
         r[co] = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1) * 1e-9
-        rho2 = np.where(rho2 < 1e-18, 1e-18, rho2)
+        rho2 = np.maximum(rho2, 1e-18)
     rho = np.sqrt(rho2)
     gap = np.maximum(rho, av.rho_min + av.floor_m) - av.rho_min
-    scale = np.where(inr, av.b / (rho * gap * gap), 0.0)
-    rep = np.asarray(ps.scatter @ (r * scale[:, None]))
+    f = (r * (av.b / (rho * gap * gap))[:, None]).T  # (3, K_in)
+    for ax in range(3):  # +f on i, -f on j
+        rep[:, ax] = np.bincount(i, f[ax], n) - np.bincount(j, f[ax], n)
     if av.delta != 0.0:
-        w = av.delta * (ps.touch @ inr.astype(float))
+        w = av.delta * np.bincount(np.concatenate([i, j]), minlength=n)
         # delta (v_i x z_hat) = delta [v_y, -v_x, 0], once per pair in range
         tan = (vel_enu_m_s @ _TURN_RIGHT) * w[:, None]
     else:
