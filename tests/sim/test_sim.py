@@ -128,3 +128,46 @@ def test_recording_decimation_keeps_metrics(paper: object) -> None:
     for k in ("min_inter_drone_distance_m", "time_to_formation_s", "mean_control_effort"):
         assert dec.metrics[k] == full.metrics[k]
     assert np.allclose(dec.pos[-1], full.pos[-1])
+
+
+@pytest.mark.timeout(60)
+def test_integral_term_removes_a_constant_disturbance() -> None:
+    """A steady wind (constant acceleration bias) leaves an offset without k3, none with it."""
+    from showctl.control.gains import design_gains, verify_gains
+    from showctl.control.graph import adjacency, laplacian, pinned_matrix, spectrum
+    from showctl.control.law import AvoidanceParams, LawParams
+
+    n = 6
+    adj = adjacency(n, "ring")
+    pin = np.ones(n)
+    spec = spectrum(pinned_matrix(laplacian(adj), pin), pinned=True, kind="ring", pin=pin)
+    h = np.c_[np.arange(n) * 4.0, np.zeros(n), np.full(n, 10.0)]
+
+    class Ref:
+        def h(self, t_s: float) -> np.ndarray:
+            return h
+
+        def hdot(self, t_s: float) -> np.ndarray:
+            return np.zeros_like(h)
+
+        def hddot(self, t_s: float) -> np.ndarray:
+            return np.zeros_like(h)
+
+    class Windy(DoubleIntegratorBackend):
+        def send(self, setpoints: Setpoints) -> None:
+            wind = np.array([0.3, -0.2, 0.0])  # m/s^2 on every drone
+            super().send(Setpoints(setpoints.accel_enu_m_s2 + wind, setpoints.vel_enu_m_s))
+
+    errors = {}
+    for integral in (False, True):
+        d = design_gains(spec, integral=integral, bandwidth_rad_s=0.8)
+        assert verify_gains(d.k1, d.k2, d.k3, spec, dt_s=0.02).stable
+        p = LawParams(k1=d.k1, k2=d.k2, k3=d.k3, adjacency=adj, pin=pin, feedforward=True,
+                      avoidance=AvoidanceParams(enabled=False))
+        ctrl = FormationController(p, Ref())
+        be = Windy(h + 1.0, dt_s=0.02)
+        pos, _ = closed_loop(ctrl, be, t0_s=0.0, dt_s=0.02, steps=3000)
+        errors[integral] = float(np.abs(pos - h).max())
+    # without the integral: steady error = wind / (k1 (lambda + ...)) ~ 0.3 m / 0.64 per unit
+    assert errors[False] > 0.1
+    assert errors[True] < 1e-3
