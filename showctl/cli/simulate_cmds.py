@@ -118,6 +118,14 @@ def atomic_output(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
         raise
 
 
+def _check_outputs(**outs: Path | None) -> None:
+    """Fail before any work when an output's folder does not exist."""
+    for opt, path in outs.items():
+        if path is not None and not Path(path).resolve().parent.is_dir():
+            name = "--" + opt.replace("_out", "").replace("_", "-")
+            raise UsageError(f"{name} {path}: folder {Path(path).parent} does not exist")
+
+
 def _jsonable(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
@@ -266,6 +274,7 @@ def run_simulate(
         raise UsageError(f"--dt: expected a positive step in seconds, got {dt_s}")
     if trajectory_out is not None and Path(trajectory_out).suffix.lower() not in (".npz", ".csv"):
         raise UsageError(f"--trajectory {trajectory_out}: expected a .npz or .csv file name")
+    _check_outputs(json_out=json_out, plot=plot_out, trajectory=trajectory_out)
     show = load_show(show_path)
     dur = float(show.duration_s if duration_s is None else duration_s)
     steps = max(1, int(round(dur / dt_s)))
@@ -323,6 +332,7 @@ def run_gains(
     from showctl.control.gains import paper_lmi_check
     from showctl.show import load_show
 
+    _check_outputs(json_out=json_out)
     show = load_show(show_path)
     spec = spectrum_for_show(show, anchoring)
     rep = gain_report_for_show(show, anchoring, dt_s=dt_s)
@@ -432,6 +442,7 @@ def run_sweep(
 
     if not sets:
         raise UsageError("sweep: expected at least one --set KEY.PATH=V1,V2,...")
+    _check_outputs(json_out=json_out)
     base = load_show(show_path)
     parsed = [parse_set(s) for s in sets]
     rows: list[dict[str, Any]] = []

@@ -77,6 +77,10 @@ def test_outputs_are_atomic_on_error(tmp_path: Path) -> None:
     assert "do not stabilise" in r.output
     assert not out.exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    r = runner.invoke(app, ["simulate", PAPER, "--plot", str(tmp_path / "no" / "f.png")])
+    assert r.exit_code == 2 and "does not exist" in r.output
+    r = runner.invoke(app, ["simulate", str(tmp_path / "missing.yaml")])
+    assert r.exit_code == 2 and "Traceback" not in r.output
     r = runner.invoke(app, ["simulate", PAPER, "--dt", "0"])
     assert r.exit_code == 2 and "--dt" in r.output
     assert "Traceback" not in r.output
