@@ -367,6 +367,10 @@ class Emulator:
         self._delay_seq = 0
         self._lock = threading.RLock()
         self._geo_cache_t = -1.0
+        self._ned_cache_t = -1.0
+        self._param_cache: dict[str, tuple[float, np.ndarray]] = {}
+        self._ned_pos: list[list[float]] = []
+        self._ned_vel: list[list[float]] = []
         self._geo = np.zeros((n, 3))
         self.stats: dict[str, float] = {
             "msgs_out": 0, "msgs_in": 0, "ticks": 0, "worst_lag_s": 0.0, "bytes_out": 0,
@@ -701,7 +705,20 @@ class Emulator:
         self.yaw_rad = self.yaw_rad + np.clip(err, -rate * dt, rate * dt)
 
     def _p(self, name: str) -> np.ndarray:
-        return np.array([p[name] for p in self.params])
+        """``(N,)`` values of parameter ``name`` (cached; refreshed on PARAM_SET and every
+        0.5 s sim so direct edits of ``vehicles[i].params`` also take effect)."""
+        hit = self._param_cache.get(name)
+        if hit is None or self.t - hit[0] > 0.5:
+            hit = (self.t, np.array([p[name] for p in self.params]))
+            self._param_cache[name] = hit
+        return hit[1]
+
+    def set_param(self, i: int, name: str, value: float) -> None:
+        """Set parameter ``name`` of vehicle ``i`` (as a PARAM_SET would)."""
+        if name not in self.params[i]:
+            raise KeyError(f"{self.flavor.name} has no parameter {name!r}")
+        self.params[i][name] = float(value)
+        self._param_cache.pop(name, None)
 
     def _events(self, t: float) -> None:
         """Boot-time readiness, GPS loss, battery failsafe (cheap checks, vectorised)."""
@@ -1137,14 +1154,21 @@ class Emulator:
         return True
 
     # ------------------------------------------------------------------ message builders
-    def _local_ned(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        d = self.state.pos_enu_m[i] - self.start_enu_m[i]
-        v = self.state.vel_enu_m_s[i]
-        pos = np.array([d[1], d[0], -d[2]])
-        vel = np.array([v[1], v[0], -v[2]])
-        if self.cfg.faults.pos_noise_m > 0:
-            pos = pos + self.faults.noise((3,))
-        return pos, vel
+    def _local_ned(self, i: int) -> tuple[list[float], list[float]]:
+        """Reported local NED position (m, about the boot point) and velocity (m/s) of ``i``.
+
+        Computed for all vehicles at once per tick (vectorised) and cached as Python lists.
+        """
+        if self._ned_cache_t != self.t:
+            d = self.state.pos_enu_m - self.start_enu_m
+            v = self.state.vel_enu_m_s
+            pos = np.stack([d[:, 1], d[:, 0], -d[:, 2]], axis=1)
+            if self.cfg.faults.pos_noise_m > 0:
+                pos = pos + self.faults.noise(pos.shape)
+            self._ned_pos = pos.tolist()
+            self._ned_vel = np.stack([v[:, 1], v[:, 0], -v[:, 2]], axis=1).tolist()
+            self._ned_cache_t = self.t
+        return self._ned_pos[i], self._ned_vel[i]
 
     def _boot_ms(self) -> int:
         return int(self.t * 1000) & 0xFFFFFFFF
@@ -1226,8 +1250,12 @@ class Emulator:
         )
 
     def _msg_global_pos(self, i: int) -> Any:
-        if not (self.gps_ok[i] if self.px4 else self.ekf_ok[i]):
-            return None  # no global position estimate yet
+        if not self.gps_ok[i]:
+            if self.px4:
+                return None  # PX4 publishes no global position before its estimate has one
+            # ArduCopter sends it when asked, all zeros until the GPS has a fix (as traced)
+            return mavc.MAVLink_global_position_int_message(self._boot_ms(), 0, 0, 0, 0, 0, 0,
+                                                            0, 0)
         lat, lon, alt = self._geodetic()[i]
         p = self.state.pos_enu_m[i]
         v = self.state.vel_enu_m_s[i]
@@ -1248,10 +1276,7 @@ class Emulator:
         if not self.ekf_ok[i] and not self.px4:
             return None  # ArduPilot: no local position before the EKF has an origin and GPS
         pos, vel = self._local_ned(i)
-        return mavc.MAVLink_local_position_ned_message(
-            self._boot_ms(), float(pos[0]), float(pos[1]), float(pos[2]), float(vel[0]),
-            float(vel[1]), float(vel[2]),
-        )
+        return mavc.MAVLink_local_position_ned_message(self._boot_ms(), *pos, *vel)
 
     def _attitude(self, i: int) -> tuple[float, float, float]:
         a = self.acc_enu[i]
@@ -1623,10 +1648,7 @@ class Emulator:
             value = float(struct.unpack("<i", struct.pack("<f", m.param_value))[0])
         elif ptype != mavc.MAV_PARAM_TYPE_REAL32:
             value = float(round(value))
-        if name != self.flavor.sysid_param:  # the sysid changes only after a reboot
-            self.params[i][name] = value
-        else:
-            self.params[i][name] = value
+        self.set_param(i, name, value)  # (a new sysid would take effect after a reboot)
         names = self.param_names
         self._send(i, self._param_value(i, name, names.index(name), len(names)))
 

@@ -211,3 +211,27 @@ def test_showctl_sitl_wrapper_bad_flag_is_one_line():
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "--home" in lines[0] and "Traceback" not in r.stderr
+
+
+@pytest.mark.timeout(30)
+def test_global_int_position_setpoint(emu_factory):
+    import pymap3d
+
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3, speedup=2.0)
+    assert emu.wait_until(lambda: emu.sim_time() > 0.5, 3.0)
+    lat0, lon0, h0 = emu.cfg.home
+    lat, lon, _ = pymap3d.enu2geodetic(4.0, 6.0, 0.0, lat0, lon0, h0)
+    mask = 0b110111111000  # position only
+
+    def send() -> None:
+        g.mav.set_position_target_global_int_send(
+            0, 1, 1, mavc.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask, int(lat * 1e7),
+            int(lon * 1e7), 3.0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    assert g.ack(1, ARM, 1) == 0
+    g.stream_for(1.2, send)
+    assert [a.result for a in g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
+    g.stream_for(5.0, send)
+    p = emu.vehicles[0].pos_enu_m
+    assert p[0] == pytest.approx(4.0, abs=0.3) and p[1] == pytest.approx(6.0, abs=0.3)
+    assert p[2] == pytest.approx(3.0, abs=0.3)
