@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import difflib
 import os
+import re
 import reprlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -60,14 +61,25 @@ _UNION_EXPECT = {
 }
 
 
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
+
+
 def _fmt_path(path: Path) -> str:
+    """``formations[1].offsets``; keys that are not plain names as ``['a key']``."""
     out = ""
     for p in path:
         if isinstance(p, int):
             out += f"[{p}]"
-        else:
+        elif _NAME.match(str(p)):
             out += ("." if out else "") + str(p)
+        else:
+            out += f"[{_short(str(p))}]"
     return out or "(top level)"
+
+
+def _one_line(text: str) -> str:
+    """Messages are one line each, whatever a key or a value held."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
 
 
 _REPR = reprlib.Repr()
@@ -116,7 +128,7 @@ class _Errors:
                 continue
             seen.add((line, msg))
             where = f"{self.fname}:{line}" if line else self.fname
-            lines.append(f"{where}: {msg}")
+            lines.append(f"{where}: {_one_line(msg)}")
         if len(lines) > MAX_ERRORS:
             extra = len(lines) - MAX_ERRORS
             lines = lines[:MAX_ERRORS] + [f"{self.fname}: ... and {extra} more errors"]
@@ -167,7 +179,7 @@ def load_show(path: str | os.PathLike[str]) -> Show:
     try:
         doc = load_with_lines(text)
     except yaml.MarkedYAMLError as exc:
-        raise ShowFileError([_yaml_message(fname, exc)]) from None
+        raise ShowFileError([_one_line(_yaml_message(fname, exc))]) from None
     except YAMLTooLarge as exc:
         raise ShowFileError([f"{fname}:{exc.line}: YAML: {exc.message}"]) from None
     except yaml.reader.ReaderError as exc:
@@ -367,7 +379,7 @@ def _pydantic_errors(exc: pydantic.ValidationError, data: Any, errs: _Errors) ->
             extra = f" (did you mean '{hint[0]}'?)" if hint else ""
             if allowed and not hint:
                 extra = f" (expected one of: {', '.join(allowed)})"
-            errs.add(path, f"unknown key '{key}'{extra}", key=True)
+            errs.add(path, f"unknown key {_short(str(key))}{extra}", key=True)
             continue
         if "missing" in types:
             errs.add(path[:-1] if path else path, f"missing required key '{path[-1]}'")
