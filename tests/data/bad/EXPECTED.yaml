@@ -83,7 +83,7 @@ yaml_syntax.yaml:
 yaml_tab.yaml:
   - {line: 11, path: null, message: "YAML syntax error: found character '\\t'"}
 yaml_unclosed_flow.yaml:
-  - {line: 6, path: null, message: "expected ',' or ']'"}
+  - {line: 6, path: null, message: "expected ',' or ']', but got '<scalar>' (while parsing a flow sequence started on line 5)"}
 multi_document.yaml:
   - {line: 19, path: null, message: "expected a single document"}
 empty.yaml:

@@ -1,0 +1,305 @@
+"""Loader behaviour beyond the corpus: regressions of bugs found while testing it.
+
+Each test names the bug it pins: a crash other than ShowFileError, a wrong line, a message that did
+not say what was expected, or a hang.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from showctl.errors import ShowFileError
+from showctl.show import load_show, load_show_dict
+from showctl.show.load import MAX_ERRORS
+
+BASE: dict[str, Any] = {
+    "version": 1,
+    "drones": 3,
+    "graph": {"kind": "ring"},
+    "formations": [{"t": 0, "offsets": [[0, 0], [4, 0], [0, 4]]}],
+    "duration_s": 10,
+}
+
+HEAD = """version: 1
+drones: 3
+graph: {kind: ring}
+formations:
+  - {t: 0, offsets: [[0, 0], [4, 0], [0, 4]]}
+"""
+
+
+def errors_of(over: dict[str, Any] | None = None, **kw: Any) -> list[str]:
+    raw = copy.deepcopy(BASE)
+    raw.update(over or {})
+    raw.update(kw)
+    with pytest.raises(ShowFileError) as info:
+        load_show_dict(raw, path="<t>")
+    return info.value.messages
+
+
+def file_errors(tmp_path: Path, text: str) -> list[str]:
+    p = tmp_path / "show.yaml"
+    p.write_text(text, encoding="utf-8")
+    with pytest.raises(ShowFileError) as info:
+        load_show(p)
+    return [m.replace(str(p), "F") for m in info.value.messages]
+
+
+def test_base_is_valid() -> None:
+    assert load_show_dict(copy.deepcopy(BASE)).n == 3
+
+
+# --------------------------------------------------------------------------- sizes and hangs
+
+
+def test_astronomic_drone_count_is_an_error_not_an_out_of_memory() -> None:
+    # was: drones: 10**30 with a shape allocated (10**30, 3) and the process was killed
+    shape = [{"t": 0, "shape": {"kind": "circle", "radius_m": 5}}]
+    (msg,) = errors_of(drones=10**30, formations=shape)
+    assert msg.startswith("<t>: drones: expected a number <= 100000")
+
+
+def test_huge_shape_is_an_error_not_a_kdtree_crash() -> None:
+    # was: ValueError from cKDTree (inf coordinates after radius * cos overflowed)
+    for kind, key in (("circle", "radius_m"), ("grid", "spacing_m"), ("sphere", "radius_m")):
+        shape = [{"t": 0, "shape": {"kind": kind, key: 1e308}}]
+        (msg,) = errors_of(formations=shape, graph={"kind": "knn"})
+        assert f"formations[0].shape.{key}: expected a shape within 1e+06 m" in msg
+
+
+def test_huge_offsets_are_an_error_not_a_kdtree_crash() -> None:
+    rows = [[1e308, 0], [-1e308, 0], [0, 1]]
+    (msg,) = errors_of(formations=[{"t": 0, "offsets": rows}], graph={"kind": "knn"})
+    assert "formations[0].offsets[0]: expected coordinates within 1e+06 m" in msg
+
+
+def test_complete_graph_of_many_drones_is_refused_before_building_n_squared_edges() -> None:
+    shape = [{"t": 0, "shape": {"kind": "grid", "spacing_m": 3}}]
+    (msg,) = errors_of(drones=5000, formations=shape, graph={"kind": "complete"})
+    assert "graph.kind: expected at most 2000 drones for a complete graph" in msg
+
+
+@pytest.mark.timeout(30)
+def test_alias_bomb_is_refused_quickly(tmp_path: Path) -> None:
+    # was: 10**7 nodes expanded in 35 s; 10**9 would exhaust memory
+    lines = ["a0: &a0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]"]
+    for i in range(1, 9):
+        lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]")
+    t0 = time.perf_counter()
+    (msg,) = file_errors(tmp_path, HEAD + "\n".join(lines) + "\nduration_s: 10\n")
+    assert time.perf_counter() - t0 < 5.0
+    assert "aliases expand to far more nodes than the file holds" in msg
+
+
+def test_aliases_and_merge_keys_of_normal_size_still_work(tmp_path: Path) -> None:
+    text = HEAD.replace("graph: {kind: ring}", "base: &g {kind: ring}\ngraph:\n  <<: *g\n  k: 2")
+    msgs = file_errors(tmp_path, text + "duration_s: 10\n")
+    # only the unknown helper key is wrong; the merge itself was understood
+    assert len(msgs) == 1 and msgs[0].startswith("F:3: base: unknown key 'base' (expected one of")
+
+
+def test_errors_are_capped(tmp_path: Path) -> None:
+    rows = "\n".join(f"  - {{t: {i}, offsets: [[0, 0]]}}" for i in range(1, 200))
+    msgs = file_errors(tmp_path, HEAD + rows + "\nduration_s: 1000\n")
+    assert len(msgs) == MAX_ERRORS + 1
+    assert msgs[-1].startswith("F: ... and ") and msgs[-1].endswith(" more errors")
+
+
+def test_messages_stay_short_for_huge_values() -> None:
+    (msg,) = errors_of(name=list(range(100_000)))
+    assert len(msg) < 200 and "expected a string" in msg
+
+
+# --------------------------------------------------------------------------- types
+
+
+@pytest.mark.parametrize(
+    ("over", "want"),
+    [
+        ({"duration_s": "10"}, "duration_s: expected a number, got '10'"),
+        ({"version": True}, "version: expected 1 (the only show-file version), got True"),
+        ({"version": 1.0}, "version: expected 1 (the only show-file version), got 1.0"),
+        ({"drones": True}, "drones: expected a drone count (integer >= 1)"),
+        ({"drones": "3"}, "drones: expected a drone count (integer >= 1)"),
+        ({"altitude_m": False}, "altitude_m: expected a number, got False"),
+        ({"graph": {"kind": "knn", "k": 2.0}}, "graph.k: expected an integer, got 2.0"),
+        (
+            {"controller": {"anchoring": {"enabled": "yes"}}},
+            "controller.anchoring.enabled: expected true or false, got 'yes'",
+        ),
+        (
+            {"formations": [{"t": 0, "offsets": [["1", 0], [4, 0], [0, 4]]}]},
+            "formations[0].offsets[0][0]: expected a number, got '1'",
+        ),
+        ({"duration_s": 10**400}, "duration_s: expected a number of sensible size"),
+    ],
+)
+def test_no_lax_coercion(over: dict[str, Any], want: str) -> None:
+    # was: '10', true, 1.0 and 'yes' were silently coerced by pydantic's lax mode
+    (msg,) = errors_of(over)
+    assert msg == f"<t>: {want}" or msg.startswith(f"<t>: {want}"), msg
+
+
+def test_exponent_floats_without_a_dot_are_numbers(tmp_path: Path) -> None:
+    # PyYAML reads 1e3 as a string; with strict types it must be a number, not an error
+    p = tmp_path / "s.yaml"
+    p.write_text(HEAD + "duration_s: 1e3\naltitude_m: 5E+0\n", encoding="utf-8")
+    show = load_show(p)
+    assert show.duration_s == 1000.0 and show.altitude_m == 5.0
+
+
+def test_union_errors_name_only_the_member_meant() -> None:
+    # was: "drones: expected an integer, got [...]" next to the real error
+    entries = [{"id": 1}, {"id": 2, "sysd": 2}, {"id": 3}]
+    assert errors_of(drones=entries) == [
+        "<t>: drones[1].sysd: unknown key 'sysd' (did you mean 'sysid'?)"
+    ]
+    rgb = [[255, 0, 0], [0, 255, "x"], [0, 0, 255]]
+    assert errors_of(lights=[{"t": 0, "rgb": rgb}]) == [
+        "<t>: lights[0].rgb[1][2]: expected an integer, got 'x'"
+    ]
+    pinned = {"anchoring": {"pinned": "some"}}
+    assert errors_of(controller=pinned) == [
+        "<t>: controller.anchoring.pinned: expected 'all' or a list of drone numbers, got 'some'"
+    ]
+
+
+def test_non_string_keys(tmp_path: Path) -> None:
+    # was: "[1]: Keys should be strings, got 1" on line 1 (as if 1 were a list index)
+    assert file_errors(tmp_path, HEAD + "duration_s: 10\n1: x\n") == [
+        "F:7: ['1']: unknown key '1' (expected one of: version, name, drones, initial, graph, "
+        "controller, limits, formations, motions, lights, duration_s, altitude_m, origin, safety)"
+    ]
+    (msg,) = errors_of({1: "x"})  # type: ignore[dict-item]
+    assert "expected a string key, got 1" in msg
+
+
+def test_keys_with_newlines_keep_errors_on_one_line() -> None:
+    (msg,) = errors_of({"bad\nkey": 1})
+    assert "\n" not in msg and "unknown key 'bad\\nkey'" in msg
+
+
+@pytest.mark.parametrize(
+    ("value", "want"),
+    [
+        ("2020-02-30", "cannot read '2020-02-30' as a timestamp"),
+        ("!!int abc", "cannot read 'abc' as an int"),
+        ("!!float abc", "cannot read 'abc' as a float"),
+        ("!!timestamp foo", "cannot read 'foo' as a timestamp"),
+        ("!!bool maybe", "cannot read 'maybe' as a bool"),
+        ("!foo {a: 1}", "unsupported tag '!foo'"),
+        ("!!set {a, b}", "unsupported tag"),
+    ],
+)
+def test_yaml_scalar_constructor_crashes_become_errors_with_a_line(
+    tmp_path: Path, value: str, want: str
+) -> None:
+    # was: ValueError / AttributeError / KeyError out of PyYAML's constructors
+    (msg,) = file_errors(tmp_path, HEAD + f"name: {value}\nduration_s: 10\n")
+    assert msg.startswith("F:6: YAML error: ") and want in msg, msg
+
+
+# --------------------------------------------------------------------------- all errors at once
+
+
+def test_schema_and_cross_check_errors_are_reported_together() -> None:
+    msgs = errors_of(
+        limits={"max_speed_m_s": -1},
+        initial=[[0, 0]],
+        formations=[{"t": 0, "offsets": [[0, 0], [4, 0], [0, 4]]}, {"t": 20, "offsets": [[0, 0]]}],
+    )
+    assert sorted(msgs) == sorted(
+        [
+            "<t>: limits.max_speed_m_s: expected a number > 0, got -1",
+            "<t>: initial: expected 3 rows (one per drone), got 1",
+            "<t>: formations[1].t: expected a time <= duration_s (10), got 20",
+            "<t>: formations[1].offsets: expected 3 rows (one per drone), got 1",
+        ]
+    )
+
+
+def test_cross_checks_that_depend_on_a_broken_value_stay_silent() -> None:
+    # the kind is wrong: "edges are for kind explicit" (against the default kind) would mislead
+    assert errors_of(graph={"kind": "star", "edges": [[1, 2]]}) == [
+        "<t>: graph.kind: expected one of 'explicit', 'directed-ring', 'ring', 'complete' or "
+        "'knn', got 'star'"
+    ]
+    # the origin is wrong: "expected an 'origin'" for the lat/lon fence would mislead
+    fence = {"geofence": {"polygon_latlon": [[47.0, 8.0], [47.0, 8.1], [47.1, 8.0]]}}
+    assert errors_of(origin={"lat": 99, "lon": 8}, safety=fence) == [
+        "<t>: origin.lat: expected a number <= 90, got 99"
+    ]
+    # anchoring is wrong: connectivity is judged by it, so it is not judged at all
+    msgs = errors_of(controller={"anchoring": {"enabled": "no"}}, graph={"kind": "directed-ring"})
+    assert msgs == ["<t>: controller.anchoring.enabled: expected true or false, got 'no'"]
+
+
+def test_duplicate_keys_and_cross_check_errors_are_reported_together(tmp_path: Path) -> None:
+    text = (
+        HEAD.replace("drones: 3", "drones: 3\ninitial: [[0, 0]]")
+        + "duration_s: 10\nname: a\nname: b\n"
+    )
+    assert file_errors(tmp_path, text) == [
+        "F:3: initial: expected 3 rows (one per drone), got 1",
+        "F:9: name: duplicate key 'name' (first at line 8): expected each key once",
+    ]
+
+
+def test_failed_validation_leaves_the_input_untouched() -> None:
+    raw = copy.deepcopy(BASE)
+    raw["controller"] = {"k1": "x", "avoidance": {"rho_mn": 1}}
+    raw["formations"] = [{"t": 0, "offsets": [[0, 0], [4, 0]]}]
+    before = copy.deepcopy(raw)
+    with pytest.raises(ShowFileError):
+        load_show_dict(raw)
+    assert raw == before
+
+
+def test_unordered_light_keys_give_one_error_not_a_negative_fade_bound() -> None:
+    lights = [{"t": 5, "rgb": [1, 2, 3]}, {"t": 2, "rgb": [1, 2, 3]}]
+    assert errors_of(lights=lights) == [
+        "<t>: lights[1].t: expected light times strictly increasing, got 2 after 5"
+    ]
+
+
+# --------------------------------------------------------------------------- other checks
+
+
+def test_latlon_geofence_vertices_are_range_checked() -> None:
+    fence = {"geofence": {"polygon_latlon": [[1e300, 0], [47.0, 8.1], [47.1, 8.0]]}}
+    (msg,) = errors_of(origin={"lat": 47, "lon": 8}, safety=fence)
+    assert "safety.geofence.polygon_latlon[0]: expected [lat, lon] degrees within" in msg
+
+
+def test_latlon_geofence_lands_in_the_show_frame() -> None:
+    fence = {"geofence": {"polygon_latlon": [[47.0, 8.0], [47.001, 8.0], [47.0, 8.001]]}}
+    show = load_show_dict({**copy.deepcopy(BASE), "origin": {"lat": 47, "lon": 8}, "safety": fence})
+    gf = show.safety.geofence
+    assert gf is not None and gf.polygon_enu_m is not None
+    np.testing.assert_allclose(gf.polygon_enu_m[0], [0, 0], atol=1e-6)
+    assert 100 < gf.polygon_enu_m[1][1] < 120  # 0.001 deg of latitude north is ~111 m
+    assert 60 < gf.polygon_enu_m[2][0] < 85  # 0.001 deg of longitude east at 47 N is ~76 m
+
+
+def test_graph_connectivity_names_every_cut_off_drone() -> None:
+    (msg,) = errors_of(
+        drones=5,
+        formations=[{"t": 0, "offsets": [[0, 0], [4, 0], [0, 4], [9, 9], [8, 8]]}],
+        graph={"kind": "explicit", "edges": [[1, 2], [2, 1], [3, 2]]},
+        controller={"anchoring": {"enabled": False}},
+    )
+    assert "drones 4, 5 cannot be reached from drone 1" in msg
+
+
+def test_missing_and_directory_paths(tmp_path: Path) -> None:
+    for p, want in ((tmp_path / "nope.yaml", "no such file"), (tmp_path, "is a directory")):
+        with pytest.raises(ShowFileError) as info:
+            load_show(p)
+        (msg,) = info.value.messages
+        assert msg == f"{p}: {want}: expected a show file (YAML)"
