@@ -73,8 +73,15 @@ def _free_block(n: int) -> int:
     return free_udp_ports(n)[0]
 
 
-def run_one(n: int, *, flavor: str, rate_hz: float, fly_core: int | None,
-            emu_core: int | None, verbose: bool = False) -> dict[str, Any]:
+def run_one(
+    n: int,
+    *,
+    flavor: str,
+    rate_hz: float,
+    fly_core: int | None,
+    emu_core: int | None,
+    verbose: bool = False,
+) -> dict[str, Any]:
     """Fly one N-drone show against a separate emulator process; return the figures."""
     from showctl.fly import Flight, FlyConfig, open_fleet
     from showctl.show import load_show
@@ -92,9 +99,23 @@ def run_one(n: int, *, flavor: str, rate_hz: float, fly_core: int | None,
         port = _free_block(networks)
         emu_args = ["--shared-port", str(port), "--networks", str(networks)]
         udp = [f"127.0.0.1:{port + k}" for k in range(networks)]
-    cmd = [sys.executable, "-m", "sitl", "--vehicles", str(n), "--flavor", flavor,
-           "--show", str(show_file), "--gps-fix-delay", "1", "--ekf-ready-delay", "2",
-           "--quiet", *emu_args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sitl",
+        "--vehicles",
+        str(n),
+        "--flavor",
+        flavor,
+        "--show",
+        str(show_file),
+        "--gps-fix-delay",
+        "1",
+        "--ekf-ready-delay",
+        "2",
+        "--quiet",
+        *emu_args,
+    ]
     emu = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         if emu_core is not None:
@@ -110,9 +131,11 @@ def run_one(n: int, *, flavor: str, rate_hz: float, fly_core: int | None,
             if verbose:
                 print(f"[{time.monotonic() - t_start:7.2f}] {text[:200]}", file=sys.stderr)
 
-        cfg = FlyConfig(rate_hz=rate_hz, yes=True, echo=echo,
-                        discover_timeout_s=30.0, land_timeout_s=90.0)
+        cfg = FlyConfig(
+            rate_hz=rate_hz, yes=True, echo=echo, discover_timeout_s=30.0, land_timeout_s=90.0
+        )
         t0 = time.monotonic()
+        cpu0 = time.process_time()
         try:
             rep = Flight(show, fleet, cfg).run()
             outcome = rep.get("outcome")
@@ -121,6 +144,7 @@ def run_one(n: int, *, flavor: str, rate_hz: float, fly_core: int | None,
         finally:
             fleet.close()
         wall = time.monotonic() - t0
+        cpu = time.process_time() - cpu0
     finally:
         emu.send_signal(signal.SIGINT)
         try:
@@ -135,6 +159,10 @@ def run_one(n: int, *, flavor: str, rate_hz: float, fly_core: int | None,
         "loop_period_p50_ms": rep.get("loop_period_p50_ms"),
         "loop_period_p99_ms": rep.get("loop_period_p99_ms"),
         "loop_period_max_ms": rep.get("loop_period_max_ms"),
+        "loop_work_p50_ms": rep.get("loop_work_p50_ms"),
+        "loop_work_p99_ms": rep.get("loop_work_p99_ms"),
+        "fly_cpu_fraction_whole_run": cpu / wall if wall > 0 else None,
+        "max_position_age_s": rep.get("max_position_age_s"),
         "messages_received": rep.get("messages_received"),
         "messages_lost": rep.get("messages_lost"),
         "collisions": rep.get("collisions"),
@@ -157,13 +185,29 @@ def main() -> None:
     os.sched_setaffinity(0, {fly_core})
     results = []
     for n in (int(x) for x in args.sizes.split(",")):
-        r = run_one(n, flavor=args.flavor, rate_hz=args.rate, fly_core=fly_core,
-                    emu_core=emu_core, verbose=args.verbose)
+        r = run_one(
+            n,
+            flavor=args.flavor,
+            rate_hz=args.rate,
+            fly_core=fly_core,
+            emu_core=emu_core,
+            verbose=args.verbose,
+        )
         results.append(r)
         print(json.dumps(r), file=sys.stderr)
-    ok = [r["vehicles"] for r in results
-          if r["outcome"] == "completed" and r["loop_period_p99_ms"] is not None
-          and r["loop_period_p99_ms"] < args.p99_limit_ms]
+    ok = [
+        r["vehicles"]
+        for r in results
+        if r["outcome"] == "completed"
+        and r["loop_period_p99_ms"] is not None
+        and r["loop_period_p99_ms"] < args.p99_limit_ms
+    ]
+    work_ok = [
+        r["vehicles"]
+        for r in results
+        if r.get("loop_work_p99_ms") is not None
+        and r["loop_work_p99_ms"] < args.p99_limit_ms - 1e3 / args.rate + 50.0
+    ]
     out = {
         "benchmark": "fly",
         "backend": "pymavlink",
@@ -173,6 +217,9 @@ def main() -> None:
         "emulator_core": emu_core,
         "p99_limit_ms": args.p99_limit_ms,
         "max_vehicles_p99_under_60ms": max(ok) if ok else 0,
+        "note": "loop_work is fly's own compute per tick (poll, control, send, log); the end-to-"
+        "end period also carries scheduling jitter from the machine and the emulator process",
+        "max_vehicles_work_p99_under_60ms": max(work_ok) if work_ok else 0,
         "mavsdk_backend": "not measured: the MAVSDK backend is not implemented (see report)",
         "runs": results,
     }

@@ -309,6 +309,8 @@ class Flight:
         self.report = FlyReport()
         self.armed_any = False
         self.phase_at_end_show = np.zeros(0, dtype=bool)
+        self.loop_work_s: list[float] = []
+        self.max_position_age_s = 0.0
         fleet.on_text = self._on_text
 
     # --- helpers ----------------------------------------------------------------------------
@@ -470,10 +472,20 @@ class Flight:
             by_strategy.setdefault(fleet.vehicles[k].strategy.name, []).append(k)
         for group in by_strategy.values():
             strat = fleet.vehicles[group[0]].strategy
-            for req in strat.telemetry(self.cfg.rate_hz):
+            reqs = strat.telemetry(self.cfg.rate_hz)
+            # first cut the unasked flood (fire and forget, twice: a lost one only costs CPU)
+            for _ in range(2):
+                for req in (r for r in reqs if r.rate_hz <= 0):
+                    for k in group:
+                        fleet.send(k, msgs.set_message_interval(k[1], req.message_id, 0))
+                    fleet.poll(0.0)
+                end = fleet.clock() + 0.2
+                while fleet.clock() < end:
+                    fleet.poll(0.02)
+            # then what the loop needs, each acknowledged (retried)
+            for req in (r for r in reqs if r.rate_hz > 0):
                 res = self.command_all(group, _interval_builder(req.message_id, req.rate_hz), 511)
-                if req.rate_hz > 0:
-                    refused |= {k for k, r in res.items() if r not in (0,)}
+                refused |= {k for k, r in res.items() if r not in (0,)}
         for k in refused:
             v = fleet.vehicles[k]
             if v.strategy.name != "ardupilot":
@@ -490,10 +502,12 @@ class Flight:
         fleet, cfg = self.fleet, self.cfg
         deadline = fleet.clock() + cfg.position_timeout_s
         last_note = -math.inf
+        next_offsets = -math.inf
         while True:
             fleet.poll(0.05)
-            if self.origin is not None:
+            if self.origin is not None and fleet.clock() >= next_offsets:
                 fleet.update_offsets(self.origin)
+                next_offsets = fleet.clock() + 0.5
             waiting = []
             for k in keys:
                 v = fleet.vehicles[k]
@@ -519,34 +533,51 @@ class Flight:
                 )
 
     def _origin_from_vehicles(self, keys: Sequence[Key]) -> GeoOrigin:
-        """A show origin from the vehicles when the show has none (see module doc)."""
+        """A show origin from the vehicles when the show has none (see module doc).
+
+        The vehicles' placement is fitted to the start slots by a translation: the candidates put
+        the lowest-sysid vehicle on each slot near where the centroids say it belongs (or the
+        first fixed-sysid drone's vehicle on its slot); the one whose optimal assignment has the
+        smallest total distance wins.
+        """
         fleet = self.fleet
         slots = np.asarray(self.show.initial_enu_m, dtype=float)[:, :2]
-        geo = [fleet.geodetic(k) for k in keys]
+        geo = np.array([fleet.geodetic(k) for k in keys], dtype=float)
         anchor = geo[0]
-        assert anchor is not None
-        tmp = GeoOrigin(anchor[0], anchor[1], anchor[2], 0.0)
-        rel = np.array([tmp.geodetic_to_show(*g) for g in geo if g is not None])[:, :2]
+        tmp = GeoOrigin(float(anchor[0]), float(anchor[1]), float(anchor[2]), 0.0)
+        rel = tmp.geodetic_to_show(geo[:, 0], geo[:, 1], geo[:, 2])[:, :2]
         fixed = [i for i, d in enumerate(self.show.drones) if d.sysid is not None]
-        if fixed and (self.show.drones[fixed[0]].network, self.show.drones[fixed[0]].sysid) in keys:
-            d0 = fixed[0]
-            ki = list(keys).index((self.show.drones[d0].network, self.show.drones[d0].sysid))
-            best_shift = slots[d0] - rel[ki]
+        key0 = (
+            (self.show.drones[fixed[0]].network, self.show.drones[fixed[0]].sysid)
+            if fixed
+            else None
+        )
+        if key0 is not None and key0 in keys:
+            best_shift = slots[fixed[0]] - rel[list(keys).index(key0)]
         else:
-            best, best_shift = math.inf, slots[0] - rel[0]
-            for j in range(len(slots)):
-                shift = slots[j] - rel[0]
+            guess = slots.mean(axis=0) - rel.mean(axis=0) if len(keys) == len(slots) else None
+            if guess is not None:
+                near = cKDTree(slots).query(rel[0] + guess, k=min(8, len(slots)))[1]
+                cands = [guess] + [slots[j] - rel[0] for j in np.atleast_1d(near)]
+            else:
+                cands = [slots[j] - rel[0] for j in range(len(slots))]
+            best, best_shift = math.inf, cands[0]
+            for shift in cands:
                 _, dist = assign_by_distance(rel + shift, slots)
                 if dist.sum() < best:
                     best, best_shift = float(dist.sum()), shift
-        # origin = anchor position minus the anchor's slot: shift the anchor by -slot
+            self._poll_now()
+        # origin = anchor position minus its slot, i.e. the anchor frame shifted by -shift
         o = tmp.show_to_geodetic(np.array([-best_shift[0], -best_shift[1], 0.0]))
-        alt = anchor[2]
         self._say(
             "the show has no origin: using the vehicles' own placement (origin "
-            f"{float(o[0]):.7f}, {float(o[1]):.7f}, {alt:.1f} m, heading 0)"
+            f"{float(o[0]):.7f}, {float(o[1]):.7f}, {float(anchor[2]):.1f} m, heading 0)"
         )
-        return GeoOrigin(float(o[0]), float(o[1]), float(alt), 0.0)
+        return GeoOrigin(float(o[0]), float(o[1]), float(anchor[2]), 0.0)
+
+    def _poll_now(self) -> None:
+        """Drain the sockets once (between long computations, so states stay fresh)."""
+        self.fleet.poll(0.0)
 
     def assign(self, heard: Sequence[Key]) -> list[Key]:
         """Map show drones to vehicles (sysid or optimal assignment); check slot tolerance."""
@@ -604,6 +635,9 @@ class Flight:
             return
         static_checks, live_checks = pre
         report = static_checks(self.show)
+        end = self.fleet.clock() + 0.3  # fresh states for the snapshot
+        while self.fleet.clock() < end:
+            self.fleet.poll(0.02)
         problems = [f.message for f in getattr(report, "findings", [])]
         if not getattr(report, "passed", not problems):
             raise SafetyError(
@@ -667,6 +701,7 @@ class Flight:
         mode_sent = np.full(self.n, -math.inf)
         takeoff_sent = np.full(self.n, -math.inf)
         arm_tries = np.zeros(self.n, dtype=int)
+        lost_cmd_t = np.full(self.n, -math.inf)
         last_progress = -math.inf
         wave = 0
         next_tick = fleet.clock()
@@ -684,10 +719,18 @@ class Flight:
                 )
             pos, vel = self.hold_backend.states()
             age = self.hold_backend.age_s
-            lost = age > cfg.lost_s
-            if (lost & (self.phase >= ARMING)).any():
-                names = ", ".join(self._vehicle(k).name() for k in np.flatnonzero(lost))
-                raise LinkError(f"lost telemetry from {names} during takeoff")
+            lost = (age > cfg.lost_s) & (self.phase >= ARMING) & (self.phase != LOST)
+            for j in np.flatnonzero(lost):
+                self.phase[j] = LOST
+                self._say(
+                    f"drone {j + 1} ({self._vehicle(j).name()}): no position for "
+                    f"{age[j]:.1f} s during takeoff: lost, commanding it to land"
+                )
+            for j in np.flatnonzero((self.phase == LOST) & (now - lost_cmd_t > 1.0)):
+                self._land_one(j)
+                lost_cmd_t[j] = now
+            if (self.phase == LOST).all():
+                raise LinkError("lost telemetry from every vehicle during takeoff")
             # wave gating: a wave may start when every earlier-wave drone is above nav altitude
             in_wave = waves == wave
             if wave < n_waves and (self.phase[in_wave] >= CLIMB).all():
@@ -758,8 +801,9 @@ class Flight:
             sp.vel_enu_m_s[zero_stream] = 0.0
             streaming = zero_stream | (self.phase == CLIMB) | (self.phase == READY)
             self._stream(sp, streaming)
-            if (self.phase == READY).all():
-                self._say(f"all {self.n} vehicles hold their start positions")
+            if ((self.phase == READY) | (self.phase == LOST)).all():
+                n_ready = int((self.phase == READY).sum())
+                self._say(f"{n_ready} of {self.n} vehicles hold their start positions")
                 return
             if now - last_progress > 3.0:
                 last_progress = now
@@ -782,7 +826,10 @@ class Flight:
         self.backend = FleetBackend(
             fleet, self.keys, self.origin.heading_deg, kind=cfg.setpoint, stale_s=cfg.stale_s
         )
-        self.phase[:] = SHOW
+        self.phase[self.phase == READY] = SHOW
+        work_s: list[float] = []
+        self.loop_work_s = work_s
+        self.max_position_age_s = 0.0
         duration = float(show.duration_s)
         t0 = fleet.clock()
         last_tick = None
@@ -824,6 +871,10 @@ class Flight:
                 sp = Setpoints(sp.accel_enu_m_s2, sp.vel_enu_m_s, show.lights.rgb(t))
             self.backend.send(sp)
             self._log(t, sp, pos, vel, age)
+            work_s.append(fleet.clock() - now)
+            live = self.phase == SHOW
+            if live.any():
+                self.max_position_age_s = max(self.max_position_age_s, float(age[live].max()))
             next_tick += self.dt
             self._sleep_until(next_tick)
             if next_tick < fleet.clock() - self.dt:  # overrun: do not try to catch up
@@ -1017,6 +1068,10 @@ class Flight:
         rep["loop_period_p50_ms"] = float(np.nanpercentile(per, 50) * 1e3)
         rep["loop_period_p99_ms"] = float(np.nanpercentile(per, 99) * 1e3)
         rep["loop_period_max_ms"] = float(np.nanmax(per) * 1e3)
+        work = np.array(self.loop_work_s) if self.loop_work_s else np.array([np.nan])
+        rep["loop_work_p50_ms"] = float(np.nanpercentile(work, 50) * 1e3)
+        rep["loop_work_p99_ms"] = float(np.nanpercentile(work, 99) * 1e3)
+        rep["max_position_age_s"] = self.max_position_age_s
         rep["rate_hz"] = self.cfg.rate_hz
         rep["messages_received"] = self.fleet.messages_received()
         rep["messages_lost"] = self.fleet.messages_lost()

@@ -299,14 +299,21 @@ class Fleet:
         return v.lat_deg, v.lon_deg, v.alt_m
 
     def update_offsets(self, origin: GeoOrigin) -> None:
-        """Measure each not-yet-frozen vehicle's local-NED -> show offset (see module doc)."""
-        for v in self.vehicles.values():
-            if v.offset_frozen or not v.offset_samples:
-                continue
-            s = np.array(v.offset_samples)
-            geo_show = origin.geodetic_to_show(s[:, 0], s[:, 1], s[:, 2])
-            local_show = ned_to_show(s[:, 3:6], origin.heading_deg)
-            v.offset_show_m = np.median(geo_show - local_show, axis=0)
+        """Measure each not-yet-frozen vehicle's local-NED -> show offset (see module doc).
+
+        One vectorised geodetic conversion for all vehicles' samples.
+        """
+        todo = [v for v in self.vehicles.values() if not v.offset_frozen and v.offset_samples]
+        if not todo:
+            return
+        counts = [len(v.offset_samples) for v in todo]
+        s = np.array([row for v in todo for row in v.offset_samples], dtype=float)
+        geo_show = origin.geodetic_to_show(s[:, 0], s[:, 1], s[:, 2])
+        diff = geo_show - ned_to_show(s[:, 3:6], origin.heading_deg)
+        start = 0
+        for v, c in zip(todo, counts, strict=True):
+            v.offset_show_m = np.median(diff[start : start + c], axis=0)
+            start += c
 
     def freeze_offsets(self, keys: Iterable[Key]) -> None:
         """Stop updating the offsets of ``keys`` (done at arming)."""
