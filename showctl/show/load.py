@@ -113,9 +113,12 @@ class _Errors:
         self.items: list[tuple[int, str, Path]] = []
 
     def add(self, path: Path, message: str, *, key: bool = False) -> None:
+        """Record ``message`` at ``path``: on the line of its key when the path ends in a key
+        (``initial:`` rather than the first row of a block list below it), else of its item."""
         line = 0
         if self.doc is not None:
-            line = self.doc.key_line(path) if key else self.doc.line_of(path)
+            on_key = key or (bool(path) and isinstance(path[-1], str))
+            line = self.doc.key_line(path) if on_key else self.doc.line_of(path)
         self.items.append((line, f"{_fmt_path(path)}: {message}", tuple(path)))
 
     def raise_if_any(self) -> None:
@@ -682,6 +685,12 @@ def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Sh
         else:
             phase = np.full(n, np.deg2rad(mo.phase_deg))
         t_end = mo.t_end_s if mo.t_end_s is not None else m.duration_s
+        if mo.t_end_s is None and t_end <= mo.t_start_s:
+            errs.add(
+                p + ("t_start_s",),
+                f"expected t_start_s < duration_s ({m.duration_s:g}), got {mo.t_start_s:g}",
+            )
+            continue
         if t_end <= mo.t_start_s:
             errs.add(
                 p + ("t_end_s",), f"expected t_end_s > t_start_s ({mo.t_start_s:g}), got {t_end:g}"
@@ -702,7 +711,7 @@ def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Sh
     g = m.graph
     explicit = None
     if g.kind == "explicit":
-        if not g.edges:
+        if g.edges is None or (not g.edges and n > 1):
             errs.add(
                 ("graph",), "expected 'edges: [[i, j], ...]' for kind explicit (i receives from j)"
             )

@@ -303,3 +303,28 @@ def test_missing_and_directory_paths(tmp_path: Path) -> None:
             load_show(p)
         (msg,) = info.value.messages
         assert msg == f"{p}: {want}: expected a show file (YAML)"
+
+
+def test_one_drone_explicit_graph_may_have_no_edges() -> None:
+    # was: "expected 'edges: [[i, j], ...]'" although a single drone can have no edge at all
+    show = load_show_dict(
+        {
+            "version": 1,
+            "drones": 1,
+            "graph": {"kind": "explicit", "edges": []},
+            "formations": [{"t": 0, "offsets": [[0, 0, 5]]}],
+            "duration_s": 5,
+        }
+    )
+    assert show.edges0.shape == (0, 2)
+
+
+def test_errors_about_a_block_value_point_at_its_key(tmp_path: Path) -> None:
+    text = HEAD.replace("graph: {kind: ring}", "graph:\n  kind: explicit\n  edges:\n    - [1, 2]")
+    msgs = file_errors(
+        tmp_path, text + "controller:\n  anchoring:\n    enabled: false\nduration_s: 9\n"
+    )
+    assert msgs == [
+        "F:3: graph: expected a strongly connected graph: "
+        "drones 2, 3 cannot be reached from drone 1"
+    ]

@@ -49,11 +49,11 @@ duplicate_edge.yaml:
 edge_three_numbers.yaml:
   - {line: 8, path: "graph.edges[1]", message: "expected an edge [i, j] (i receives from j), got 3 numbers"}
 not_strongly_connected.yaml:
-  - {line: 7, path: graph, message: "expected a strongly connected graph: drone 3 cannot be reached from drone 1"}
+  - {line: 6, path: graph, message: "expected a strongly connected graph: drone 3 cannot be reached from drone 1"}
 not_strongly_connected_chain.yaml:
-  - {line: 7, path: graph, message: "drone 1 cannot be reached from drones 2, 3"}
+  - {line: 6, path: graph, message: "drone 1 cannot be reached from drones 2, 3"}
 anchored_unreachable.yaml:
-  - {line: 7, path: graph, message: "expected every drone to reach a pinned drone: drone 3 receives nothing"}
+  - {line: 6, path: graph, message: "expected every drone to reach a pinned drone: drone 3 receives nothing"}
 rho_min_ge_d.yaml:
   - {line: 12, path: controller.avoidance.d, message: "expected d > rho_min (3), got 3"}
 rho_min_zero.yaml:
@@ -105,9 +105,9 @@ duplicate_key.yaml:
 duplicate_nested_key.yaml:
   - {line: 11, path: controller.k1, message: "duplicate key 'k1' (first at line 10)"}
 k1_without_k2.yaml:
-  - {line: 10, path: controller, message: "expected both k1 and k2 (or gains: auto), 'k2' is missing"}
+  - {line: 9, path: controller, message: "expected both k1 and k2 (or gains: auto), 'k2' is missing"}
 k2_without_k1.yaml:
-  - {line: 10, path: controller, message: "'k1' is missing"}
+  - {line: 9, path: controller, message: "'k1' is missing"}
 auto_with_k1.yaml:
   - {line: 11, path: controller.gains, message: "expected no k1/k2 with gains: auto"}
 gains_invalid.yaml:
@@ -160,7 +160,7 @@ drones_zero.yaml:
 too_many_drones.yaml:
   - {line: 4, path: drones, message: "expected a number <= 100000, got 1000000"}
 explicit_no_edges.yaml:
-  - {line: 7, path: graph, message: "expected 'edges: [[i, j], ...]' for kind explicit"}
+  - {line: 6, path: graph, message: "expected 'edges: [[i, j], ...]' for kind explicit"}
 edges_on_ring.yaml:
   - {line: 8, path: graph.edges, message: "expected no edges for graph kind ring"}
 pinned_out_of_range.yaml:
@@ -183,6 +183,14 @@ formations_missing.yaml:
   - {line: 2, path: (top level), message: "missing required key 'formations'"}
 negative_time.yaml:
   - {line: 16, path: "formations[0].t", message: "expected a number >= 0, got -1"}
+initial_rows_block.yaml:
+  - {line: 5, path: initial, message: "expected 3 rows (one per drone), got 2"}
+drones_start_block.yaml:
+  - {line: 4, path: drones, message: "expected a start for every drone or for none, missing for drones [2]"}
+motion_start_after_end.yaml:
+  - {line: 21, path: "motions[0].t_start_s", message: "expected t_start_s < duration_s (30), got 35"}
+keyframe_block_missing_t.yaml:
+  - {line: 17, path: "formations[1]", message: "missing required key 't'"}
 several_errors.yaml:
   - {line: 2, path: version, message: "expected 1 (the only show-file version), got 3"}
   - {line: 5, path: initial, message: "expected 3 rows (one per drone), got 2"}
