@@ -85,30 +85,31 @@ def test_arm_refused_until_ekf_then_guided_takeoff_and_velocity(emu_factory):
 @pytest.mark.timeout(40)
 def test_type_mask_groups_and_unsupported_combo_stops(emu_factory):
     emu, (g,) = emu_factory(flavor="ardupilot", gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3,
-                            speedup=2.0)
+                            speedup=4.0)
     _ready_guided_airborne(emu, g)
     # ArduCopter ignores a whole group if any of its bits is set: vx, vy given but vz ignored
     # means no velocity; with position and acceleration ignored too, nothing valid: it stops
-    g.stream_for(1.5, lambda: g.velocity(1, 0.0, 2.0, 0.0))
+    g.stream_for(0.75, lambda: g.velocity(1, 0.0, 2.0, 0.0), hz=20)
     assert emu.vehicles[0].vel_enu_m_s[0] > 1.0
     bad = 3527 | mavc.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-    g.stream_for(2.0, lambda: g.setpoint(1, bad, vel=(0.0, 2.0, 0.0)))
+    g.stream_for(1.0, lambda: g.setpoint(1, bad, vel=(0.0, 2.0, 0.0)), hz=20)
     assert np.linalg.norm(emu.vehicles[0].vel_enu_m_s) < 0.1
     # position x-y + vertical velocity (per axis on PX4) is no group combination here: stops
-    g.stream_for(1.5, lambda: g.velocity(1, 0.0, 2.0, 0.0))
+    g.stream_for(0.75, lambda: g.velocity(1, 0.0, 2.0, 0.0), hz=20)
     assert emu.vehicles[0].vel_enu_m_s[0] > 1.0
     combo = (mavc.POSITION_TARGET_TYPEMASK_Z_IGNORE | mavc.POSITION_TARGET_TYPEMASK_VX_IGNORE
              | mavc.POSITION_TARGET_TYPEMASK_VY_IGNORE | 0b111000000 | 0b110000000000)
     z0 = emu.vehicles[0].pos_enu_m[2]
-    g.stream_for(2.5, lambda: g.setpoint(1, combo, pos=(50.0, 50.0, 0.0), vel=(0, 0, -1.0)))
+    g.stream_for(1.25, lambda: g.setpoint(1, combo, pos=(50.0, 50.0, 0.0), vel=(0, 0, -1.0)),
+                 hz=20)
     assert np.linalg.norm(emu.vehicles[0].vel_enu_m_s) < 0.1  # stopped, not climbing
     assert emu.vehicles[0].pos_enu_m[2] < z0 + 0.3
     # acceleration only (3135) is honoured
     v0 = emu.vehicles[0].vel_enu_m_s.copy()
-    g.stream_for(1.0, lambda: g.setpoint(1, 3135, acc=(1.0, 0.0, 0.0)))
+    g.stream_for(0.25, lambda: g.setpoint(1, 3135, acc=(1.0, 0.0, 0.0)), hz=20)
     assert emu.vehicles[0].vel_enu_m_s[1] - v0[1] > 0.7
     # position only (3576) flies to the local NED target
-    g.stream_for(4.0, lambda: g.setpoint(1, 3576, pos=(0.0, 0.0, -3.0)))
+    g.stream_for(2.0, lambda: g.setpoint(1, 3576, pos=(0.0, 0.0, -3.0)), hz=20)
     p = emu.vehicles[0].pos_enu_m - emu.start_enu_m[0]
     assert np.linalg.norm(p[:2]) < 1.0
 

@@ -159,7 +159,7 @@ def test_px4_type_mask_is_per_axis(emu_factory):
 def test_params_command_int_timesync_body_frame_and_rtl(emu_factory):
     import struct
 
-    emu, (g,) = emu_factory(gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3, speedup=2.0)
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.2, ekf_ready_delay_s=0.3, speedup=3.0)
     # PX4 encodes INT32 parameters bytewise in the float field
     g.mav.param_request_read_send(1, 1, b"COM_OBL_RC_ACT", -1)
     pv = g.wait("PARAM_VALUE", lambda m: m.param_id == "COM_OBL_RC_ACT", 2.0)
@@ -183,12 +183,14 @@ def test_params_command_int_timesync_body_frame_and_rtl(emu_factory):
     assert emu.wait_until(lambda: emu.vehicles[0].mode == "AUTO.LOITER", 10.0)
     # BODY_NED: yaw to east (90 deg), then body-forward velocity flies east
     yaw_mask = 3527 & ~mavc.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-    g.stream_for(1.2, lambda: g.mav.set_position_target_local_ned_send(
-        0, 1, 1, mavc.MAV_FRAME_LOCAL_NED, yaw_mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.pi / 2, 0))
+    def yaw_east() -> None:
+        g.mav.set_position_target_local_ned_send(
+            0, 1, 1, mavc.MAV_FRAME_LOCAL_NED, yaw_mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.pi / 2, 0)
+
+    g.stream_for(0.6, yaw_east, hz=20)
     assert [a.result for a in g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
-    g.stream_for(1.0, lambda: g.mav.set_position_target_local_ned_send(
-        0, 1, 1, mavc.MAV_FRAME_LOCAL_NED, yaw_mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.pi / 2, 0))
-    g.stream_for(2.0, lambda: g.velocity(1, 2.0, 0.0, 0.0, frame=mavc.MAV_FRAME_BODY_NED))
+    g.stream_for(0.4, yaw_east, hz=20)
+    g.stream_for(1.0, lambda: g.velocity(1, 2.0, 0.0, 0.0, frame=mavc.MAV_FRAME_BODY_NED), hz=20)
     v = emu.vehicles[0].vel_enu_m_s
     assert v[0] == pytest.approx(2.0, abs=0.2) and abs(v[1]) < 0.2  # east, not north
     att = g.latest("ATTITUDE")
