@@ -25,7 +25,9 @@ time to formation
     The first frame time after which the formation error stays below ``formation_tolerance_m``
     to the end (``None`` if it never settles). Decided at every frame: with ``r = max_i |e_i -
     ebar|``, ``r <= error <= 2 r``, so only frames where ``r <= tol < 2 r`` need the exact
-    diameter (the stored error series itself may be decimated, ``formation_every``).
+    diameter (and, for large N, not even those when 48 projections bound it well enough, see
+    :func:`diameter_bounds`); the stored error series itself may be decimated
+    (``formation_every``).
 mean control effort
     The time average (over frames, trapezoid-free: frames are uniform) of the mean ``|u_i|``
     of the commanded (saturated) acceleration, m/s^2.
@@ -86,6 +88,44 @@ def max_pairwise_distance(points: np.ndarray) -> float:
     except Exception:  # qhull precision trouble: fall back to all points (still exact)
         verts = np.arange(n)
     return _dense_diameter(y[verts])
+
+
+_DIRS: tuple[np.ndarray, float] | None = None
+
+
+def _directions() -> tuple[np.ndarray, float]:
+    """48 directions on a hemisphere and ``1 / cos`` of their exact covering radius.
+
+    With the antipodes they cover the sphere: every unit vector is within the covering angle of
+    one of them (the largest angle from a spherical Voronoi vertex to its generators, exact).
+    """
+    global _DIRS
+    if _DIRS is None:
+        from scipy.spatial import SphericalVoronoi
+
+        m = 48
+        z = (np.arange(m) + 0.5) / m
+        phi = math.pi * (3.0 - math.sqrt(5.0)) * np.arange(m)
+        r = np.sqrt(1.0 - z * z)
+        u = np.c_[r * np.cos(phi), r * np.sin(phi), z]
+        pts = np.vstack([u, -u])
+        v = SphericalVoronoi(pts).vertices
+        ang = float(np.arccos(np.clip((v @ pts.T).max(axis=1), -1.0, 1.0)).max())
+        _DIRS = (np.ascontiguousarray(u.T), 1.0 / math.cos(ang) * (1.0 + 1e-9))
+    return _DIRS
+
+
+def diameter_bounds(points: np.ndarray) -> tuple[float, float]:
+    """Cheap ``(lo, hi)`` with ``lo <= max_ij |x_i - x_j| <= hi`` for ``(N, 3)`` points.
+
+    ``lo`` is the largest extent along 48 fixed directions; the diameter's own direction is
+    within the covering angle theta of one of them, so ``diameter <= lo / cos(theta)`` (about
+    1.048 lo).
+    """
+    u, factor = _directions()
+    proj = points @ u
+    lo = float((proj.max(axis=0) - proj.min(axis=0)).max())
+    return lo, lo * factor
 
 
 def _dense_diameter(x: np.ndarray, chunk: int = 512) -> float:
@@ -234,7 +274,7 @@ class FlightMonitor:
         if step_min > self._radius - self.skin_m:
             # Pairs outside the list are only known to be farther than radius - skin: widen it
             # so that the per-step minimum (the plotted curve) is exact, not just the global one.
-            self._rebuild(pos, 1.5 * step_min)  # geometric: O(log) rebuilds while spreading
+            self._rebuild(pos, 2.0 * step_min)  # geometric: O(log) rebuilds while spreading
             self._r_prev = None
             i, j, dist = self._pair_distances(pos)
             step_min = float(dist.min()) if dist.size else math.inf
@@ -306,7 +346,13 @@ class FlightMonitor:
         elif 2.0 * rmax <= tol:
             above = False
         else:
-            above = max_pairwise_distance(e) > tol
+            lo, hi = diameter_bounds(e) if self.n > _DENSE_DIAMETER_MAX else (0.0, math.inf)
+            if lo > tol:
+                above = True
+            elif hi <= tol:
+                above = False
+            else:
+                above = max_pairwise_distance(e) > tol
         if above:
             self._last_above_t = float(t_s)
         self._last_frame_above = above

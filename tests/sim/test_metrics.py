@@ -97,3 +97,21 @@ def test_formation_time_tracking_and_coherence_by_hand() -> None:
     assert anchored["max_tracking_error_m"] == pytest.approx(0.5)  # |e_2| at t = 3
     never = compute_metrics(t[:3], pos[:3], h[:3], rho_min_m=0.5)
     assert never["time_to_formation_s"] is None
+
+
+def test_diameter_bounds_bracket_the_diameter() -> None:
+    from showctl.metrics import diameter_bounds
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        x = rng.normal(0, 1, (int(rng.integers(2, 60)), 3)) * rng.uniform(0.1, 5, 3)
+        d = max_pairwise_distance(x)
+        lo, hi = diameter_bounds(x)
+        assert lo <= d + 1e-12 and d <= hi + 1e-12
+        assert hi <= 1.05 * lo + 1e-12
+    # the worst case for the directions: two points along an arbitrary direction
+    for _ in range(500):
+        w = rng.normal(size=3)
+        x = np.stack([np.zeros(3), w])
+        lo, hi = diameter_bounds(x)
+        assert lo <= np.linalg.norm(w) + 1e-12 <= hi + 2e-12
