@@ -452,7 +452,8 @@ class Emulator:
         self.faults.battery_at_s[i] = self.t if at_s is None else float(at_s)
 
     def truth(self) -> dict[str, Any]:
-        """Truth history (see :mod:`sitl.truth` for the format) plus a current ``snapshot``."""
+        """Truth history sampled at ``truth_hz`` (format in :mod:`sitl.truth`); see
+        :meth:`snapshot` for the current state."""
         static = {
             "sysid": self.sysid.copy(),
             "network": self.network.copy(),
@@ -636,8 +637,16 @@ class Emulator:
     def _handle(self, i: int, m: Any) -> None:
         mtype = m.get_type()
         h = _HANDLERS.get(mtype)
-        if h is not None:
+        if h is None:
+            return
+        try:
             h(self, i, m)
+        except (ValueError, TypeError, OverflowError, KeyError, IndexError):
+            # malformed input (NaN where an integer belongs, odd ids ...): the vehicle refuses
+            # it and flies on; a command still gets its answer
+            self.stats["bad_input"] = self.stats.get("bad_input", 0) + 1
+            if mtype in ("COMMAND_LONG", "COMMAND_INT"):
+                self._ack(i, int(m.command), mavc.MAV_RESULT_DENIED, m)
 
     # ------------------------------------------------------------------ sending
     def _send(self, i: int, msg: Any) -> None:
@@ -1590,12 +1599,14 @@ class Emulator:
         mode_name = self.flavor.mode_names[int(self.mode[i])]
         if not self.px4 and mode_name != "GUIDED":
             return  # ArduCopter ignores SET_POSITION_TARGET_* outside GUIDED
-        if not np.all(np.isfinite(vel_ned) | ~self.flavor.read_type_mask(type_mask).use_vel):
-            return
         if t - self.last_sp_t[i] > 0.5:
             self.stream_start_t[i] = t
         self.last_sp_t[i] = t
-        res = self.flavor.read_type_mask(type_mask)
+        res = self.flavor.read_setpoint(
+            type_mask, np.isfinite(pos_ned), np.isfinite(vel_ned), np.isfinite(acc_ned)
+        )
+        pos_ned, vel_ned, acc_ned = (np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
+                                     for x in (pos_ned, vel_ned, acc_ned))
         if not res.valid:
             # ArduPilot: mode_guided.init(true) stops; PX4: the position controller rejects the
             # setpoint and the vehicle stops where it is

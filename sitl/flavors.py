@@ -144,6 +144,22 @@ class Flavor:
         """How this autopilot uses the fields of a SET_POSITION_TARGET_LOCAL_NED."""
         raise NotImplementedError
 
+    def read_setpoint(
+        self, type_mask: int, finite_pos: np.ndarray, finite_vel: np.ndarray,
+        finite_acc: np.ndarray,
+    ) -> MaskResult:
+        """:meth:`read_type_mask` plus what the autopilot does with NaN in a used field.
+
+        Default (ArduPilot): a used group containing NaN makes the setpoint invalid (stop).
+        """
+        res = self.read_type_mask(type_mask)
+        bad = (np.any(res.use_pos & ~finite_pos) or np.any(res.use_vel & ~finite_vel)
+               or np.any(res.use_acc & ~finite_acc))
+        if bad:
+            z = np.zeros(3, dtype=bool)
+            return MaskResult(z, z.copy(), z.copy(), False)
+        return res
+
     def system_status(
         self, armed: np.ndarray, ready: np.ndarray, failsafe: np.ndarray, airborne: np.ndarray
     ) -> np.ndarray:
@@ -268,6 +284,19 @@ class PX4Flavor(Flavor):
         use_acc = _bits(type_mask, 6)
         if type_mask & mavc.POSITION_TARGET_TYPEMASK_FORCE_SET:
             use_acc[:] = False
+        return self._px4_check(use_pos, use_vel, use_acc)
+
+    def read_setpoint(
+        self, type_mask: int, finite_pos: np.ndarray, finite_vel: np.ndarray,
+        finite_acc: np.ndarray,
+    ) -> MaskResult:
+        """PX4 stores ignored fields as NaN, so a NaN field counts as ignored too."""
+        r = self.read_type_mask(type_mask)
+        return self._px4_check(r.use_pos & finite_pos, r.use_vel & finite_vel,
+                               r.use_acc & finite_acc)
+
+    @staticmethod
+    def _px4_check(use_pos: np.ndarray, use_vel: np.ndarray, use_acc: np.ndarray) -> MaskResult:
         paired = use_pos[0] == use_pos[1] and use_vel[0] == use_vel[1] and use_acc[0] == use_acc[1]
         covered = bool(np.all(use_pos | use_vel | use_acc))
         return MaskResult(use_pos, use_vel, use_acc, paired and covered)

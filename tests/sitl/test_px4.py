@@ -237,3 +237,19 @@ def test_global_int_position_setpoint(emu_factory):
     p = emu.vehicles[0].pos_enu_m
     assert p[0] == pytest.approx(4.0, abs=0.3) and p[1] == pytest.approx(6.0, abs=0.3)
     assert p[2] == pytest.approx(3.0, abs=0.3)
+
+
+@pytest.mark.timeout(20)
+def test_nan_fields_and_malformed_commands_do_not_kill_the_vehicle(emu_factory):
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.1, ekf_ready_delay_s=0.1)
+    nan = math.nan
+    acks = g.command(1, SET_MODE, nan, nan, nan)
+    assert acks and acks[0].result == mavc.MAV_RESULT_DENIED
+    assert g.ack(1, ARM, 1) == 0
+    # type_mask 0 but NaN position/acceleration: PX4 reads NaN as "not set" -> velocity only
+    g.mav.set_position_target_local_ned_send(0, 1, 1, mavc.MAV_FRAME_LOCAL_NED, 0, nan, nan, nan,
+                                             1.0, 0, -1.0, nan, nan, nan, nan, nan)
+    assert emu.wait_until(lambda: bool(emu.sp_valid[0]), 2.0)
+    assert emu.sp_use_vel[0].all() and not emu.sp_use_pos[0].any()
+    assert emu.running and g.heartbeat(1) is not None
+    assert np.all(np.isfinite(emu.vehicles[0].pos_enu_m))
