@@ -171,3 +171,27 @@ def test_integral_term_removes_a_constant_disturbance() -> None:
     # without the integral: steady error = wind / (k1 (lambda + ...)) ~ 0.3 m / 0.64 per unit
     assert errors[False] > 0.1
     assert errors[True] < 1e-3
+
+
+def test_paper_scenario_is_invariant_to_lifting_and_rotating_the_plane(paper: object) -> None:
+    """The 2D paper case is the 3D case with z = 0: lifted to z = 7 m, or stood up in the
+    vertical x-z plane, the metrics are the same (the tangential term aside, which never acts
+    here because no pair comes within d)."""
+    import copy
+
+    base = simulate(paper, dt_s=0.02).metrics
+    raw = copy.deepcopy(paper.raw)  # type: ignore[attr-defined]
+    raw["initial"] = [[x, y, 7.0] for x, y in raw["initial"]]
+    raw["formations"] = [{"t": 0, "offsets": [[x, y, 7.0] for x, y in
+                                              raw["formations"][0]["offsets"]]}]
+    lifted = simulate(load_show_dict(raw), dt_s=0.02).metrics
+    raw["initial"] = [[x, 0.0, y] for x, y, _ in raw["initial"]]
+    raw["formations"] = [{"t": 0, "offsets": [[x, 0.0, y] for x, y, _ in
+                                              raw["formations"][0]["offsets"]]}]
+    raw["limits"] = {"max_speed_m_s": 8, "max_accel_m_s2": 4, "max_vertical_speed_m_s": 8,
+                     "max_vertical_accel_m_s2": 4}
+    upright = simulate(load_show_dict(raw), dt_s=0.02).metrics
+    for k in ("final_formation_error_m", "min_inter_drone_distance_m", "time_to_formation_s",
+              "mean_control_effort", "formation_coherence"):
+        assert lifted[k] == pytest.approx(base[k], rel=1e-9, abs=1e-12), k
+        assert upright[k] == pytest.approx(base[k], rel=1e-6, abs=1e-9), k
