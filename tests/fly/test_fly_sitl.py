@@ -49,19 +49,19 @@ def test_triangle_ardupilot_with_signing_both_sides():
     run = fly_sitl(
         DATA / "triangle_short.yaml",
         flavor="ardupilot",
-        speedup=2.0,
+        speedup=3.0,
         signing_key_vehicles=KEY,
         signing_key_fly=KEY,
     )
     _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
-    # ArduPilot shows the LED colour sent with LED_CONTROL (red from t = 6 s)
+    # ArduPilot shows the LED colour sent with LED_CONTROL (red from t = 4 s)
     assert tuple(run.final["rgb"][0]) == (255, 0, 0)
 
 
 @pytest.mark.timeout(150)
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_grid25_flies_to_completion(flavor):
-    run = fly_sitl(DATA / "grid25_short.yaml", flavor=flavor, speedup=2.0)
+    run = fly_sitl(DATA / "grid25_short.yaml", flavor=flavor, speedup=3.0)
     _assert_completed(run, DATA / "grid25_short.yaml", 1.5)
 
 
@@ -72,7 +72,7 @@ def test_twenty_percent_loss_each_way_completes_safely():
     run = fly_sitl(
         DATA / "triangle_short.yaml",
         flavor="px4",
-        speedup=2.0,
+        speedup=3.0,
         faults=FaultConfig(loss_up=0.2, loss_down=0.2),
     )
     _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
@@ -88,7 +88,7 @@ def test_silenced_vehicle_others_finish_and_keep_clear():
     run = fly_sitl(
         DATA / "triangle_short.yaml",
         flavor="px4",
-        speedup=2.0,
+        speedup=3.0,
         during=silence_mid_show,
         settle_s=20.0,
     )
@@ -173,7 +173,7 @@ def test_geofence_breach_lands_the_vehicle():
         emu.wait_until(lambda: any("geofence" in e for e in flight.events), 30)
         emu.faults.wind = np.zeros(3)
 
-    run = fly_sitl(DATA / "triangle_fence.yaml", flavor="ardupilot", speedup=2.0, during=blow_east)
+    run = fly_sitl(DATA / "triangle_fence.yaml", flavor="ardupilot", speedup=3.0, during=blow_east)
     assert any("geofence breach" in e and "landing it" in e for e in run.events), run.events
     assert "LAND" in set(np.asarray(run.truth["mode"]).ravel().tolist())
     _assert_landed_disarmed(run)

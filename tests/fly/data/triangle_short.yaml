@@ -14,10 +14,10 @@ controller:
 limits: {max_speed_m_s: 8, max_accel_m_s2: 4}
 formations:
   - {t: 0, offsets: [[0.0, 0.0], [6.0, 0.0], [3.0, 5.2]]}
-duration_s: 12
+duration_s: 9
 altitude_m: 4
 safety:
   min_distance_m: 1.0
 lights:
   - {t: 0, rgb: [255, 255, 255]}
-  - {t: 6, rgb: [255, 0, 0]}
+  - {t: 4, rgb: [255, 0, 0]}
