@@ -92,7 +92,7 @@ class EmulatorConfig:
     faults
         Faults to inject.
     vehicle
-        Dynamics limits and loop constants.
+        Dynamics limits and loop constants (None: the flavour's defaults).
     stream_hz
         Overrides of the flavour's default unasked stream rates ``{message name: Hz}`` (0
         disables).
@@ -121,7 +121,7 @@ class EmulatorConfig:
     truth_path: str | None = None
     tcp_base_port: int | None = None
     faults: FaultConfig = field(default_factory=FaultConfig)
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    vehicle: VehicleParams | None = None
     stream_hz: dict[str, float] = field(default_factory=dict)
     physics_hz: float = 100.0
     truth_hz: float = 10.0
@@ -255,7 +255,7 @@ class Emulator:
         self.dialect = self.flavor.dialect
         self.rng = np.random.default_rng(cfg.seed)
         self.faults = FaultModel(cfg.faults, n, self.rng)
-        self.vp = cfg.vehicle
+        self.vp = cfg.vehicle if cfg.vehicle is not None else self.flavor.vehicle_defaults
         # --- placement and frames -------------------------------------------------------
         if cfg.start_enu_m is None:
             start = grid_positions(n, cfg.spacing_m)

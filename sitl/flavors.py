@@ -18,6 +18,8 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavc
 
+from sitl.vehicle import VehicleParams
+
 
 class Behaviour(enum.IntEnum):
     """What the vehicle does in a mode (the emulator implements these, vectorised)."""
@@ -117,6 +119,8 @@ class Flavor:
     heartbeat_on_mode_change: ClassVar[bool] = False
     #: number of COMMAND_ACKs a DO_SET_MODE gets (PX4 v1.16 answers twice)
     set_mode_acks: ClassVar[int] = 1
+    #: default dynamics (limits from the flavour's default parameters)
+    vehicle_defaults: ClassVar[VehicleParams] = VehicleParams()
 
     def __init__(self) -> None:
         self.mode_names = [m.name for m in self.modes]
@@ -262,6 +266,10 @@ class PX4Flavor(Flavor):
     battery_cells = 4
     heartbeat_on_mode_change = False
     set_mode_acks = 2
+    # MPC_XY_VEL_MAX 12, MPC_Z_VEL_MAX_UP 3 / DN 1.5, MPC_ACC_HOR_MAX 5, MPC_ACC_UP_MAX 4
+    vehicle_defaults = VehicleParams(tau_s=0.5, max_speed_xy_m_s=12.0, max_speed_up_m_s=3.0,
+                                     max_speed_down_m_s=1.5, max_accel_xy_m_s2=5.0,
+                                     max_accel_z_m_s2=4.0)
 
     ARM_DENIED_TEXT = "Arming denied: Resolve system health failures first"
 
@@ -396,6 +404,11 @@ class ArduPilotFlavor(Flavor):
     battery_cells = 3
     heartbeat_on_mode_change = True
     set_mode_acks = 1
+    # WPNAV_SPEED 10 m/s, WPNAV_SPEED_UP 2.5 / DN 1.5, WPNAV_ACCEL 2.5 m/s^2; tau so that a 2 m/s
+    # velocity step reaches 90 % in 1.4 s as measured in SITL
+    vehicle_defaults = VehicleParams(tau_s=0.6, max_speed_xy_m_s=10.0, max_speed_up_m_s=2.5,
+                                     max_speed_down_m_s=1.5, max_accel_xy_m_s2=2.5,
+                                     max_accel_z_m_s2=2.5)
 
     TEXT_WAIT_HOME = "AHRS: waiting for home"
     TEXT_NEED_POS = "Need Position Estimate"

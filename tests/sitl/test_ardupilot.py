@@ -66,6 +66,12 @@ def test_arm_refused_until_ekf_then_guided_takeoff_and_velocity(emu_factory):
     g.stream_for(2.0, lambda: g.velocity(1, 0.0, 2.0, 0.0))
     v = emu.vehicles[0].vel_enu_m_s
     assert v[0] == pytest.approx(2.0, abs=0.1) and abs(v[1]) < 0.05
+    # step response as measured on ArduCopter SITL: 90 % of a 2 m/s step in 1.4-1.5 s
+    hist = emu.truth()
+    t_step = float(emu.stream_start_t[0])
+    after = hist["t_s"] >= t_step
+    t90 = hist["t_s"][after][np.argmax(hist["vel_enu_m_s"][after, 0, 0] >= 1.8)]
+    assert 1.25 <= t90 - t_step <= 1.65
     # GUID_TIMEOUT (3 s) without setpoints: brakes and holds, stays GUIDED
     t_last = emu.sim_time()
     assert emu.wait_until(lambda: emu.sim_time() > t_last + 2.5, 3.0)
