@@ -55,6 +55,7 @@ def fly_sitl(
     during: Any = None,
     log_dir: Path | None = None,
     settle_s: float = 0.0,
+    tcp: bool = False,
     **emu: Any,
 ) -> FlyRun:
     """Start the emulator for ``show_file``, fly it, stop, return report/error + truth.
@@ -66,6 +67,10 @@ def fly_sitl(
     from sitl import Emulator
 
     show = load_show(show_file)
+    if tcp:  # ArduPilot SITL style: TCP servers on base + 10 i
+        from sitl import free_tcp_ports
+
+        emu["tcp_base_port"] = free_tcp_ports(count or show.n)[0]
     cfg = emulator_config(show, count=count, flavor=flavor, signing_key=signing_key_vehicles, **emu)
     events: list[str] = []
     fc = config or FlyConfig()
@@ -77,8 +82,11 @@ def fly_sitl(
         ports = emulator.ports
         # with emulator speedup, fly runs on the emulator's clock (sim seconds), honestly
         clock = emulator.sim_time if cfg.speedup != 1.0 else None
+        udp = [f"127.0.0.1:{ports[0]}-{ports[-1]}"] if ports else []
+        tcp_spec = [",".join(f"127.0.0.1:{p}" for p in emulator.tcp_ports)] if tcp else []
         fleet = open_fleet(
-            udp=[f"127.0.0.1:{ports[0]}-{ports[-1]}"],
+            udp=udp,
+            tcp=tcp_spec,
             signing_key=signing_key_fly,
             flavor=fleet_flavor,
             log_dir=log_dir,

@@ -58,6 +58,20 @@ def test_triangle_ardupilot_with_signing_both_sides():
     assert tuple(run.final["rgb"][0]) == (255, 0, 0)
 
 
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("setpoint", ["velocity", "acceleration"])
+def test_ardupilot_over_tcp_with_other_setpoint_kinds(setpoint):
+    """ArduPilot SITL's transport (TCP 5760 + 10 i) and the other --setpoint type_masks."""
+    run = fly_sitl(
+        DATA / "triangle_short.yaml",
+        flavor="ardupilot",
+        speedup=3.0,
+        tcp=True,
+        config=FlyConfig(setpoint=setpoint),
+    )
+    _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
+
+
 @pytest.mark.timeout(150)
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_grid25_flies_to_completion(flavor):
