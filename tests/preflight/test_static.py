@@ -160,17 +160,25 @@ def test_shipped_safe_shows_pass() -> None:
 
 
 @pytest.mark.timeout(60)
-def test_paper_sinusoid_ramp_exceeds_the_acceleration_limit() -> None:
-    # Reported to the lead: its 2 s envelope ramp peaks at 4.203 m/s^2 (limit 4).
-    rep = static_checks(load_show(ROOT / "shows" / "paper_sinusoid.yaml"))
+def test_sinusoid_with_short_ramp_exceeds_the_acceleration_limit(tmp_path: Path) -> None:
+    # paper_sinusoid with its former 2 s envelope ramp peaks at 4.203 m/s^2 (limit 4): found
+    # exactly (value and time against dense sampling); the shipped 3 s ramps pass.
+    text = (ROOT / "shows" / "paper_sinusoid.yaml").read_text()
+    assert "ramp_s: 3" in text
+    short = tmp_path / "short_ramp.yaml"
+    short.write_text(text.replace("ramp_s: 3", "ramp_s: 2"))
+    show = load_show(short)
+    rep = static_checks(show)
     assert {f.check for f in rep.findings} == {"acceleration"}
     worst = {f.drones: (f.t_s, f.value) for f in rep.findings}
     t = np.linspace(0, 40, 400001)
-    a = np.linalg.norm(load_show(ROOT / "shows" / "paper_sinusoid.yaml").reference.sample(t)[2],
-                       axis=2)
+    a = np.linalg.norm(show.reference.sample(t)[2], axis=2)
     for (d,), (ts, val) in worst.items():
         assert val == pytest.approx(a[:, d - 1].max(), abs=1e-4)
+        assert val > 4.0
         assert ts == pytest.approx(t[np.argmax(a[:, d - 1])], abs=2e-3)
+    shipped = static_checks(load_show(ROOT / "shows" / "paper_sinusoid.yaml"))
+    assert not [f for f in shipped.findings if f.check == "acceleration"]
 
 
 def test_defaults_are_skybrush_studios() -> None:
