@@ -92,7 +92,9 @@ class EmulatorConfig:
     faults
         Faults to inject.
     vehicle
-        Dynamics limits and loop constants (None: the flavour's defaults).
+        Dynamics limits and loop constants. None: the flavour's defaults, and the limits then
+        follow the flavour's parameters live (PX4 MPC_XY_VEL_MAX, MPC_ACC_HOR_MAX, ...;
+        ArduPilot WPNAV_SPEED, WPNAV_ACCEL, ...), so a PARAM_SET changes them.
     stream_hz
         Overrides of the flavour's default unasked stream rates ``{message name: Hz}`` (0
         disables).
@@ -693,6 +695,8 @@ class Emulator:
         self._t_phys = t
         self.t = t
         self._events(t)
+        if self.cfg.vehicle is None and self.flavor.limit_params:
+            self.vp = self._live_limits()
         cmd = self._command(t)
         dist = self.faults.wind_accel(self.state.vel_enu_m_s, dt)
         v_old = self.state.vel_enu_m_s
@@ -721,6 +725,15 @@ class Emulator:
             hit = (self.t, np.array([p[name] for p in self.params]))
             self._param_cache[name] = hit
         return hit[1]
+
+    def _live_limits(self) -> VehicleParams:
+        """The flavour's default dynamics with the limits read from the parameters."""
+        from dataclasses import replace
+
+        fields: dict[str, Any] = {
+            f: self._p(name) * scale for f, (name, scale) in self.flavor.limit_params.items()
+        }
+        return replace(self.flavor.vehicle_defaults, **fields)
 
     def set_param(self, i: int, name: str, value: float) -> None:
         """Set parameter ``name`` of vehicle ``i`` (as a PARAM_SET would)."""
@@ -829,7 +842,7 @@ class Emulator:
             cmd.use_pos[climb] = [True, True, False]
             cmd.use_vel[climb] = [False, False, True]
             cmd.pos_enu_m[climb, 0:2] = self.hold_pos[climb, 0:2]
-            cmd.vel_enu_m_s[climb, 2] = self.vp.max_speed_up_m_s
+            cmd.vel_enu_m_s[climb, 2] = np.broadcast_to(self.vp.max_speed_up_m_s, (n,))[climb]
             ret = rtl & (self.rtl_phase == 1)
             cmd.use_pos[ret] = True
             cmd.use_vel[ret] = False

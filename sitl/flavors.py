@@ -121,6 +121,8 @@ class Flavor:
     set_mode_acks: ClassVar[int] = 1
     #: default dynamics (limits from the flavour's default parameters)
     vehicle_defaults: ClassVar[VehicleParams] = VehicleParams()
+    #: VehicleParams field -> (parameter, scale to SI): the live limits follow these parameters
+    limit_params: ClassVar[dict[str, tuple[str, float]]] = {}
 
     def __init__(self) -> None:
         self.mode_names = [m.name for m in self.modes]
@@ -270,6 +272,13 @@ class PX4Flavor(Flavor):
     vehicle_defaults = VehicleParams(tau_s=0.5, max_speed_xy_m_s=12.0, max_speed_up_m_s=3.0,
                                      max_speed_down_m_s=1.5, max_accel_xy_m_s2=5.0,
                                      max_accel_z_m_s2=4.0)
+    limit_params = {
+        "max_speed_xy_m_s": ("MPC_XY_VEL_MAX", 1.0),
+        "max_speed_up_m_s": ("MPC_Z_VEL_MAX_UP", 1.0),
+        "max_speed_down_m_s": ("MPC_Z_VEL_MAX_DN", 1.0),
+        "max_accel_xy_m_s2": ("MPC_ACC_HOR_MAX", 1.0),
+        "max_accel_z_m_s2": ("MPC_ACC_UP_MAX", 1.0),
+    }
 
     ARM_DENIED_TEXT = "Arming denied: Resolve system health failures first"
 
@@ -409,6 +418,12 @@ class ArduPilotFlavor(Flavor):
     vehicle_defaults = VehicleParams(tau_s=0.6, max_speed_xy_m_s=10.0, max_speed_up_m_s=2.5,
                                      max_speed_down_m_s=1.5, max_accel_xy_m_s2=2.5,
                                      max_accel_z_m_s2=2.5)
+    limit_params = {
+        "max_speed_xy_m_s": ("WPNAV_SPEED", 0.01),
+        "max_speed_up_m_s": ("WPNAV_SPEED_UP", 0.01),
+        "max_speed_down_m_s": ("WPNAV_SPEED_DN", 0.01),
+        "max_accel_xy_m_s2": ("WPNAV_ACCEL", 0.01),
+    }
 
     TEXT_WAIT_HOME = "AHRS: waiting for home"
     TEXT_NEED_POS = "Need Position Estimate"

@@ -39,7 +39,7 @@ GRAVITY_M_S2 = 9.80665
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Limits and loop constants shared by all vehicles of an emulator.
+    """Limits and loop constants of the vehicles (floats, or ``(N,)`` arrays per vehicle).
 
     Attributes
     ----------
@@ -61,11 +61,11 @@ class VehicleParams:
 
     tau_s: float = 0.5
     kp_pos: float = 1.0
-    max_speed_xy_m_s: float = 12.0
-    max_speed_up_m_s: float = 3.0
-    max_speed_down_m_s: float = 1.5
-    max_accel_xy_m_s2: float = 5.0
-    max_accel_z_m_s2: float = 4.0
+    max_speed_xy_m_s: float | np.ndarray = 12.0
+    max_speed_up_m_s: float | np.ndarray = 3.0
+    max_speed_down_m_s: float | np.ndarray = 1.5
+    max_accel_xy_m_s2: float | np.ndarray = 5.0
+    max_accel_z_m_s2: float | np.ndarray = 4.0
 
 
 @dataclass
@@ -133,7 +133,7 @@ class Command:
         )
 
 
-def _clip_norm_xy(v: np.ndarray, limit: float) -> np.ndarray:
+def _clip_norm_xy(v: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
     """Scale the x-y part of each row down to norm ``limit``; z untouched."""
     n = np.hypot(v[:, 0], v[:, 1])
     scale = np.where(n > limit, limit / np.maximum(n, 1e-12), 1.0)

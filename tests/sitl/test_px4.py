@@ -253,3 +253,17 @@ def test_nan_fields_and_malformed_commands_do_not_kill_the_vehicle(emu_factory):
     assert emu.sp_use_vel[0].all() and not emu.sp_use_pos[0].any()
     assert emu.running and g.heartbeat(1) is not None
     assert np.all(np.isfinite(emu.vehicles[0].pos_enu_m))
+
+
+@pytest.mark.timeout(30)
+def test_speed_limit_follows_param_set(emu_factory):
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.1, ekf_ready_delay_s=0.1, speedup=4.0)
+    g.mav.param_set_send(1, 1, b"MPC_XY_VEL_MAX", 1.0, mavc.MAV_PARAM_TYPE_REAL32)
+    assert g.wait("PARAM_VALUE", lambda m: m.param_id == "MPC_XY_VEL_MAX", 2.0).param_value == 1.0
+    assert g.ack(1, ARM, 1) == 0
+    send = lambda: g.velocity(1, 3.0, 0.0, -1.0)  # noqa: E731
+    g.stream_for(0.4, send, hz=20)
+    assert [a.result for a in g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
+    g.stream_for(1.6, send, hz=20)
+    v = emu.vehicles[0].vel_enu_m_s
+    assert v[1] == pytest.approx(1.0, abs=0.02)  # capped by MPC_XY_VEL_MAX
