@@ -311,6 +311,7 @@ class Flight:
         self.phase_at_end_show = np.zeros(0, dtype=bool)
         self.loop_work_s: list[float] = []
         self.max_position_age_s = 0.0
+        self.geofence_land_all = False
         fleet.on_text = self._on_text
 
     # --- helpers ----------------------------------------------------------------------------
@@ -843,7 +844,7 @@ class Flight:
             if last_tick is not None:
                 self.loop_periods_s.append(now - last_tick)
             last_tick = now
-            if self.abort.level or t > duration:
+            if self.abort.level or self.geofence_land_all or t > duration:
                 break
             fleet.poll(0.0)
             pos, vel = self.backend.states()
@@ -866,6 +867,13 @@ class Flight:
                 self._geofence(pos, ~stale & (self.phase == SHOW))
             active = (self.phase == SHOW) & ~stale
             sp = controller.step(t, pos - self.lift, vel, self.dt, active=active)
+            if stale.any():  # stale: told to stop where it is, not to go on at its last velocity
+                hold = stale[:, None]
+                sp = Setpoints(
+                    np.where(hold, 0.0, sp.accel_enu_m_s2),
+                    np.where(hold, 0.0, sp.vel_enu_m_s),
+                    sp.rgb,
+                )
             self.backend.enabled = self.phase == SHOW
             if sp.rgb is None and show.lights is not None:
                 sp = Setpoints(sp.accel_enu_m_s2, sp.vel_enu_m_s, show.lights.rgb(t))
@@ -893,7 +901,7 @@ class Flight:
         names = ", ".join(f"drone {k + 1}" for k in np.flatnonzero(out))
         if self.show.safety.geofence_action == "land-all":
             self._say(f"geofence breach by {names}: landing all")
-            self.abort.level = max(self.abort.level, 2)
+            self.geofence_land_all = True
             return
         for k in np.flatnonzero(out):
             self._say(f"geofence breach by drone {k + 1} ({self._vehicle(k).name()}): landing it")
@@ -1137,6 +1145,64 @@ class Flight:
             return self._run()
 
     def _run(self) -> dict[str, Any]:
+        try:
+            controller = self._prepare()
+        except ShowctlError as exc:  # refused before arming: nothing flew
+            self._finish(
+                {
+                    "outcome": f"refused: {exc}",
+                    "show": self.show.name,
+                    "drones": self.n,
+                    "events": self.events[-200:],
+                }
+            )
+            raise
+        outcome = "completed"
+        try:
+            self.arm_and_takeoff()
+            self.run_show(controller)
+            self.phase_at_end_show = self.phase == SHOW
+            if self.abort.level:
+                outcome = "aborted"
+                self._say(
+                    "abort: all vehicles hold, then land"
+                    if self.abort.level == 1
+                    else "abort: landing now"
+                )
+            elif self.geofence_land_all:
+                outcome = "geofence: all landed"
+            self.land_all(immediate=self.abort.level >= 2 or self.geofence_land_all)
+        except ShowctlError as exc:
+            outcome = "aborted" if isinstance(exc, AbortedError) else f"failed: {exc}"
+            if isinstance(exc, AbortedError):
+                self._say("abort: all vehicles hold, then land")
+            else:
+                self._say(f"error: {exc}; landing everything")
+            if len(self.phase_at_end_show) != self.n:
+                self.phase_at_end_show = self.phase == SHOW
+            if self.armed_any or any(self.fleet.vehicles[k].armed for k in self.keys):
+                self.land_all(immediate=self.abort.level >= 2)
+            rep = self.build_report(outcome)
+            self._finish(rep)
+            if isinstance(exc, AbortedError):
+                raise AbortedError(f"aborted by the operator: {self._landed_words()}") from None
+            raise
+        rep = self.build_report(outcome)
+        self._finish(rep)
+        if outcome == "aborted":
+            raise AbortedError(f"aborted by the operator: {self._landed_words()}")
+        if self.geofence_land_all:
+            raise SafetyError(f"geofence breach: the show was stopped; {self._landed_words()}")
+        return rep
+
+    def _landed_words(self) -> str:
+        armed = [self._vehicle(k).name() for k in range(self.n) if self._vehicle(k).armed]
+        if not armed:
+            return "all vehicles landed and disarmed"
+        return "still armed (lost): " + ", ".join(armed)
+
+    def _prepare(self) -> Any:
+        """Everything before arming: discovery, telemetry, assignment, checks, confirmation."""
         cfg, fleet = self.cfg, self.fleet
         heard = self.discover()
         self.request_telemetry(heard)
@@ -1160,41 +1226,7 @@ class Flight:
             question = f"arm {self.n} vehicles and fly '{self.show.name}'?"
             if ask is None or not ask(question):
                 raise AbortedError("not confirmed; nothing was armed")
-        outcome = "completed"
-        try:
-            self.arm_and_takeoff()
-            self.run_show(controller)
-            self.phase_at_end_show = self.phase == SHOW
-            if self.abort.level:
-                outcome = "aborted"
-                self._say(
-                    "abort: all vehicles hold, then land"
-                    if self.abort.level == 1
-                    else "abort: landing now"
-                )
-            self.land_all(immediate=self.abort.level >= 2)
-        except ShowctlError as exc:
-            outcome = "aborted" if isinstance(exc, AbortedError) else f"failed: {exc}"
-            if isinstance(exc, AbortedError):
-                self._say("abort: all vehicles hold, then land")
-            else:
-                self._say(f"error: {exc}; landing everything")
-            if len(self.phase_at_end_show) != self.n:
-                self.phase_at_end_show = self.phase == SHOW
-            if self.armed_any or any(fleet.vehicles[k].armed for k in self.keys):
-                self.land_all(immediate=self.abort.level >= 2)
-            rep = self.build_report(outcome)
-            self._finish(rep)
-            if isinstance(exc, AbortedError):
-                raise AbortedError(
-                    "aborted by the operator: all vehicles landed and disarmed"
-                ) from None
-            raise
-        rep = self.build_report(outcome)
-        self._finish(rep)
-        if outcome == "aborted":
-            raise AbortedError("aborted by the operator: all vehicles landed and disarmed")
-        return rep
+        return controller
 
     def _finish(self, rep: dict[str, Any]) -> None:
         self.write_logs()
