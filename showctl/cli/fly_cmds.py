@@ -140,9 +140,10 @@ def fly_cmd(
             emu_flavor = "px4" if flavor == "auto" else flavor
             udp_specs = stack.enter_context(_sitl(show, count, emu_flavor, signing_key))
         if backend == "mavsdk":
-            from showctl.link.mavsdk_backend import fly_mavsdk
-
-            report = fly_mavsdk(show, udp=udp_specs, config=config)
+            raise UsageError(
+                "--backend mavsdk is not available in this version: fly with the default "
+                "pymavlink backend (it flies PX4 and ArduPilot)"
+            )
         else:
             fleet = open_fleet(
                 udp=udp_specs, tcp=tcp_specs, signing_key=signing_key, log_dir=log, flavor=flavor
