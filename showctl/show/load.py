@@ -48,6 +48,9 @@ MAX_ERRORS = 50
 MAX_BYTES = 64 * 1024 * 1024
 MAX_COORD_M = 1.0e6
 """Largest |coordinate| accepted in the show frame, m (1000 km: beyond it a show is a typo)."""
+MIN_INTERVAL_S = 1e-3
+"""Shortest keyframe move, sinusoid period or ramp, s: the reference divides by these (a move of
+1e-300 s would make hdot and hddot overflow to inf and nan)."""
 MAX_COMPLETE_DRONES = 2000
 """Largest swarm for ``graph: {kind: complete}`` (N^2 edges); larger swarms should use knn."""
 
@@ -435,7 +438,7 @@ def _rows(
     """Rows of 2 or 3 coordinates -> (len, 3) array with z = 0 for 2D rows; None on error."""
     ok = True
     if n is not None and len(value) != n:
-        errs.add(path, f"expected {n} rows ({what}), got {len(value)}")
+        errs.add(path, f"expected {n} row{'s' if n != 1 else ''} ({what}), got {len(value)}")
         ok = False
     for i, row in enumerate(value):
         if len(row) not in (2, 3):
@@ -471,13 +474,27 @@ def _point(value: list[float], path: Path, errs: _Errors) -> np.ndarray | None:
     return p
 
 
-def _increasing(times: list[float], base: Path, errs: _Errors, duration: float, what: str) -> bool:
+def _increasing(
+    times: list[float],
+    base: Path,
+    errs: _Errors,
+    duration: float,
+    what: str,
+    min_gap_s: float = 0.0,
+) -> bool:
     ok = True
     for i, t in enumerate(times):
         if i and t <= times[i - 1]:
             errs.add(
                 base + (i, "t"),
                 f"expected {what} times strictly increasing, got {t:g} after {times[i - 1]:g}",
+            )
+            ok = False
+        elif i and t - times[i - 1] < min_gap_s * (1 - 1e-9):  # 1.001 - 1 is 0.000999...
+            errs.add(
+                base + (i, "t"),
+                f"expected {what} times at least {min_gap_s:g} s apart, "
+                f"got {t:g} after {times[i - 1]:g}",
             )
             ok = False
         if t > duration:
@@ -632,7 +649,7 @@ def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Sh
             drones.append(DroneSpec(id=i + 1, sysid=d.sysid, network=d.network, start_enu_m=start))
     # ---- keyframes
     times = [k.t for k in m.formations]
-    _increasing(times, ("formations",), errs, m.duration_s, "keyframe")
+    _increasing(times, ("formations",), errs, m.duration_s, "keyframe", MIN_INTERVAL_S)
     offsets: list[np.ndarray] = []
     for i, k in enumerate(m.formations):
         p = ("formations", i)
@@ -646,28 +663,32 @@ def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Sh
             arr = _shape(k.shape, n, p + ("shape",), errs)
         if arr is not None:
             offsets.append(arr)
-        if i + 1 < len(times) and k.hold_s >= times[i + 1] - k.t > 0:
+        gap = times[i + 1] - k.t if i + 1 < len(times) else 0.0
+        if gap >= MIN_INTERVAL_S * (1 - 1e-9) and k.hold_s > gap - MIN_INTERVAL_S * (1 - 1e-9):
             errs.add(
                 p + ("hold_s",),
-                f"expected hold_s < {times[i + 1] - k.t:g} (time to the next keyframe), "
-                f"got {k.hold_s:g}",
+                f"expected hold_s < {gap:g} (time to the next keyframe) by at least "
+                f"{MIN_INTERVAL_S:g} s, got {k.hold_s:g}",
             )
     # ---- initial positions
     starts = [d.start_enu_m for d in drones]
+    # whether a start was written (a malformed one is already an error of its own)
+    given = [d.start is not None for d in m.drones] if isinstance(m.drones, list) else []
     initial: np.ndarray | None = None
     if m.initial is not None:
-        if any(s is not None for s in starts):
+        if any(given):
             errs.add(
                 ("initial",), "expected start positions in 'initial' or in drones[].start, not both"
             )
         initial = _rows(m.initial, n, ("initial",), errs, "one per drone")
-    elif starts and all(s is not None for s in starts):
-        initial = np.stack([s for s in starts if s is not None])
-    elif any(s is not None for s in starts):
-        missing = [d.id for d in drones if d.start_enu_m is None][:10]
+    elif given and all(given):
+        if all(s is not None for s in starts):
+            initial = np.stack([s for s in starts if s is not None])
+    elif any(given):
+        missing = np.flatnonzero(~np.asarray(given))
         errs.add(
             ("drones",),
-            f"expected a start for every drone or for none, missing for drones {missing}",
+            f"expected a start for every drone or for none, missing for {_drones_text(missing)}",
         )
     # ---- motions
     motions: list[Sinusoid] = []
@@ -694,6 +715,18 @@ def _build(m: S.ShowFile, data: dict[str, Any], fname: str, errs: _Errors) -> Sh
         if t_end <= mo.t_start_s:
             errs.add(
                 p + ("t_end_s",), f"expected t_end_s > t_start_s ({mo.t_start_s:g}), got {t_end:g}"
+            )
+            continue
+        if mo.period_s < MIN_INTERVAL_S:
+            errs.add(
+                p + ("period_s",),
+                f"expected period_s >= {MIN_INTERVAL_S:g}, got {mo.period_s:g}",
+            )
+            continue
+        if 0 < mo.ramp_s < MIN_INTERVAL_S:
+            errs.add(
+                p + ("ramp_s",),
+                f"expected ramp_s 0 (abrupt) or >= {MIN_INTERVAL_S:g}, got {mo.ramp_s:g}",
             )
             continue
         if 2 * mo.ramp_s > t_end - mo.t_start_s:

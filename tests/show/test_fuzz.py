@@ -15,6 +15,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
@@ -243,3 +244,107 @@ def test_the_good_shows_themselves_load(tmp: Path) -> None:
     for doc in GOOD.values():
         show = _load_doc(tmp, doc)
         assert show is not None and math.isfinite(show.duration_s)
+
+
+# --------------------------------------------------------------------------- near-valid shows
+
+small = st.one_of(
+    st.integers(-3, 30),
+    st.floats(-5, 40, allow_nan=False),
+    st.sampled_from([0, 0.0, 1e-9, 1e6, 1e7]),
+)
+pos = st.one_of(st.integers(1, 30), st.floats(0.01, 40))
+
+
+@st.composite
+def near_valid(draw: st.DrawFn) -> dict[str, Any]:
+    """Shows that are mostly valid: each part is right, or (one time in five) near a limit."""
+
+    def ok() -> bool:
+        return draw(st.integers(0, 4)) > 0
+
+    n = draw(st.integers(1, 5))
+
+    def rows_of(k: int) -> Any:
+        if ok():
+            width = draw(st.sampled_from([2, 3]))
+            return [draw(st.lists(pos | small, min_size=width, max_size=width)) for _ in range(k)]
+        return draw(st.lists(st.lists(small, max_size=4), max_size=6))
+
+    duration = draw(pos) if ok() else draw(small)
+    kinds = ["directed-ring", "ring", "complete", "knn", "explicit"]
+    graph: dict[str, Any] = {"kind": draw(st.sampled_from(kinds))}
+    if graph["kind"] == "explicit":
+        ring = [[i + 1, (i - 1) % n + 1] for i in range(n)] if n > 1 else []
+        graph["edges"] = (
+            ring if ok() else draw(st.lists(st.lists(st.integers(0, n + 1), max_size=3)))
+        )
+    if not ok():
+        graph["k"] = draw(st.integers(1, 8))
+    frames = []
+    ts = sorted(
+        draw(st.lists(st.floats(0, float(duration) if duration > 0 else 1), min_size=1, max_size=4))
+    )
+    for t in ts if ok() else draw(st.lists(small, min_size=1, max_size=4)):
+        kf: dict[str, Any] = {"t": t}
+        if draw(st.booleans()):
+            kf["offsets"] = rows_of(n)
+        else:
+            shape = draw(st.sampled_from(["circle", "grid", "line", "sphere"]))
+            kf["shape"] = {"kind": shape, "radius_m": draw(pos), "spacing_m": draw(pos)}
+            if not ok():
+                kf["shape"]["columns"] = draw(st.integers(1, 10))
+                del kf["shape"][draw(st.sampled_from(["radius_m", "spacing_m"]))]
+        if not ok():
+            kf["hold_s"] = draw(small)
+        frames.append(kf)
+    doc: dict[str, Any] = {
+        "version": 1,
+        "drones": n,
+        "graph": graph,
+        "formations": frames,
+        "duration_s": duration,
+    }
+    if draw(st.booleans()):
+        doc["initial"] = rows_of(n)
+    if draw(st.booleans()):
+        pinned = draw(st.one_of(st.just("all"), st.lists(st.integers(0, n + 1), max_size=3)))
+        doc["controller"] = {
+            "anchoring": {"enabled": draw(st.booleans()), "pinned": pinned},
+            "avoidance": {"rho_min": 1.0, "d": 3.0} if ok() else {"rho_min": draw(small)},
+        }
+    if draw(st.booleans()):
+        amp = draw(st.lists(pos, min_size=2, max_size=3)) if ok() else rows_of(n)
+        doc["motions"] = [
+            {
+                "amplitude_m": amp,
+                "period_s": draw(pos),
+                "t_start_s": 0 if ok() else draw(small),
+                "ramp_s": 0 if ok() else draw(small),
+                "phase_deg": draw(small) if ok() else draw(st.lists(small, max_size=6)),
+            }
+        ]
+    if draw(st.booleans()):
+        one = st.lists(st.integers(0, 255), min_size=3, max_size=3)
+        rgb = draw(one) if ok() else draw(st.lists(one, max_size=6))
+        keys = [{"t": 0, "rgb": rgb}]
+        if ok():
+            keys.append({"t": duration, "rgb": draw(one), "fade_s": draw(small)})
+        doc["lights"] = keys
+    return doc
+
+
+@SETTINGS
+@given(doc=near_valid())
+def test_near_valid_shows_load_or_fail_cleanly(tmp: Path, doc: dict[str, Any]) -> None:
+    show = _load_doc(tmp, doc)
+    if show is None:
+        return
+    t = np.linspace(0.0, show.duration_s, 9)
+    with np.errstate(over="raise", invalid="raise", divide="raise"):
+        sampled = show.reference.sample(t)
+    for arr in sampled:  # a loaded show is trusted downstream: its reference is finite
+        assert arr.shape == (9, show.n, 3) and np.isfinite(arr).all()
+    assert show.initial_enu_m.shape == (show.n, 3)
+    if show.lights is not None:
+        assert show.lights.rgb(t[3]).shape == (show.n, 3)

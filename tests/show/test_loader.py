@@ -328,3 +328,68 @@ def test_errors_about_a_block_value_point_at_its_key(tmp_path: Path) -> None:
         "F:3: graph: expected a strongly connected graph: "
         "drones 2, 3 cannot be reached from drone 1"
     ]
+
+
+def test_a_malformed_start_is_one_error_not_also_a_missing_start() -> None:
+    # was: also "expected a start for every drone or for none, missing for drones [2]"
+    entries = [
+        {"id": 1, "start": [0, 0]},
+        {"id": 2, "start": [1, 1, 1, 1]},
+        {"id": 3, "start": [2, 2]},
+    ]
+    assert errors_of(drones=entries) == [
+        "<t>: drones[1].start: expected 2 or 3 coordinates [x, y(, z)], got 4"
+    ]
+
+
+@pytest.mark.parametrize(
+    ("over", "want"),
+    [
+        (
+            {
+                "formations": [
+                    {"t": 0, "offsets": [[0, 0]] * 3},
+                    {"t": 1e-300, "offsets": [[1, 0]] * 3},
+                ]
+            },
+            "formations[1].t: expected keyframe times at least 0.001 s apart, got 1e-300 after 0",
+        ),
+        (
+            {
+                "formations": [
+                    {"t": 0, "offsets": [[0, 0]] * 3, "hold_s": 2 - 1e-12},
+                    {"t": 2, "offsets": [[1, 0]] * 3},
+                ]
+            },
+            "formations[0].hold_s: expected hold_s < 2 (time to the next keyframe) by at least",
+        ),
+        (
+            {"motions": [{"amplitude_m": [1, 0], "period_s": 1e-300}]},
+            "motions[0].period_s: expected period_s >= 0.001, got 1e-300",
+        ),
+        (
+            {"motions": [{"amplitude_m": [1, 0], "period_s": 2, "ramp_s": 1e-300}]},
+            "motions[0].ramp_s: expected ramp_s 0 (abrupt) or >= 0.001, got 1e-300",
+        ),
+    ],
+)
+def test_intervals_the_reference_divides_by_are_not_vanishing(
+    over: dict[str, Any], want: str
+) -> None:
+    # was: accepted, and the reference's hdot / hddot overflowed to inf and nan (hypothesis)
+    (msg,) = errors_of(over)
+    assert msg.startswith(f"<t>: {want}"), msg
+
+
+def test_shortest_accepted_intervals_give_a_finite_reference() -> None:
+    raw = copy.deepcopy(BASE)
+    raw["formations"] = [
+        {"t": 0, "offsets": [[0, 0], [4, 0], [0, 4]], "hold_s": 1 - 1e-3},
+        {"t": 1, "offsets": [[1e5, 0], [4, 0], [0, 4]]},
+        {"t": 1.001, "offsets": [[0, 0], [4, 0], [0, 4]]},
+    ]
+    raw["motions"] = [{"amplitude_m": [1e5, 0], "period_s": 1e-3, "ramp_s": 1e-3}]
+    show = load_show_dict(raw)
+    t = np.linspace(0, 10, 100_001)
+    for arr in show.reference.sample(t):
+        assert np.isfinite(arr).all()

@@ -131,7 +131,7 @@ shape_kind_invalid.yaml:
 offsets_and_shape.yaml:
   - {line: 17, path: "formations[1]", message: "expected exactly one of 'offsets' or 'shape'"}
 hold_too_long.yaml:
-  - {line: 16, path: "formations[0].hold_s", message: "expected hold_s < 10 (time to the next keyframe), got 10"}
+  - {line: 16, path: "formations[0].hold_s", message: "expected hold_s < 10 (time to the next keyframe) by at least 0.001 s, got 10"}
 fade_too_long.yaml:
   - {line: 21, path: "lights[1].fade_s", message: "expected fade_s <= 5 (time since the previous colour), got 8"}
 light_times_order.yaml:
@@ -186,7 +186,7 @@ negative_time.yaml:
 initial_rows_block.yaml:
   - {line: 5, path: initial, message: "expected 3 rows (one per drone), got 2"}
 drones_start_block.yaml:
-  - {line: 4, path: drones, message: "expected a start for every drone or for none, missing for drones [2]"}
+  - {line: 4, path: drones, message: "expected a start for every drone or for none, missing for drone 2"}
 motion_start_after_end.yaml:
   - {line: 21, path: "motions[0].t_start_s", message: "expected t_start_s < duration_s (30), got 35"}
 keyframe_block_missing_t.yaml:
