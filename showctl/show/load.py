@@ -200,7 +200,7 @@ def load_show(path: str | os.PathLike[str]) -> Show:
         raise ShowFileError(
             [f"{fname}: YAML nested too deeply: expected a show (a few levels of nesting)"]
         ) from None
-    if doc.data is None:
+    if doc.data is None and () not in doc.lines:
         raise ShowFileError([f"{fname}:1: file is empty: expected a YAML mapping (a show)"])
     return _validate(doc.data, fname, doc)
 
@@ -513,9 +513,8 @@ def _validate(data: Any, fname: str, doc: LinedDocument | None) -> Show:
                 key=True,
             )
     if not isinstance(data, dict):
-        kind = {list: "a list", str: "a string", int: "an integer", float: "a number"}.get(
-            type(data), type(data).__name__
-        )
+        kinds = {list: "a list", str: "a string", int: "an integer", float: "a number"}
+        kind = "null" if data is None else kinds.get(type(data), type(data).__name__)
         line = doc.line_of(()) if doc is not None else 1
         raise ShowFileError(
             [f"{fname}:{line}: expected a mapping (a show) at the top level, got {kind}"]

@@ -90,8 +90,10 @@ def load_with_lines(text: str) -> LinedDocument:
     """
     node = yaml.compose(text, Loader=_Loader)
     doc = LinedDocument(data=None)
-    if node is None:
-        return doc
+    if node is None or (
+        isinstance(node, yaml.ScalarNode) and node.value == "" and not node.tag.endswith(":str")
+    ):
+        return doc  # nothing, or only "---": an empty document (``lines`` stays empty)
     b = _Builder(doc, _Constructor(), budget=2 * len(text) + 10_000)
     doc.data = b.build(node, ())
     return doc

@@ -98,6 +98,10 @@ control_char.yaml:
   - {line: 3, path: null, message: "character #x0007 is not allowed in YAML"}
 top_list.yaml:
   - {line: 2, path: null, message: "expected a mapping (a show) at the top level, got a list"}
+top_null.yaml:
+  - {line: 2, path: null, message: "expected a mapping (a show) at the top level, got null"}
+only_document_marker.yaml:
+  - {line: 1, path: null, message: "file is empty: expected a YAML mapping (a show)"}
 top_scalar.yaml:
   - {line: 2, path: null, message: "expected a mapping (a show) at the top level, got a string"}
 duplicate_key.yaml:

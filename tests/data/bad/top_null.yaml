@@ -1,0 +1,2 @@
+# defect: a null document, not a mapping
+null
