@@ -152,8 +152,12 @@ class _Builder:
             self.stack.discard(id(node))
 
     def _mapping(self, node: yaml.MappingNode, path: Path) -> dict[str, Any]:
+        # keys written in this mapping (not brought in by a ``<<`` merge): only these can be
+        # duplicates; a written key overriding a merged one is what merge keys are for
+        own = {id(k) for k, _ in node.value if k.tag != _MERGE_TAG}
         self.c.flatten_mapping(node)
         out: dict[str, Any] = {}
+        written: set[str] = set()
         for key_node, value_node in node.value:
             key_line = key_node.start_mark.line + 1
             if isinstance(key_node, yaml.ScalarNode):
@@ -162,9 +166,14 @@ class _Builder:
             else:
                 key = _flow_text(key_node)
             sub = path + (key,)
-            if key in out:
+            is_own = id(key_node) in own
+            if key in written and not is_own:
+                continue  # a merged value never overrides a written one
+            if key in written:
                 first = self.doc.lines.get(sub + ("<key>",), key_line)
                 self.doc.duplicates.append((sub, key_line, first))
+            if is_own:
+                written.add(key)
             # the later occurrence wins (as in PyYAML); its lines are the ones recorded
             self.doc.lines[sub + ("<key>",)] = key_line
             out[key] = self.build(value_node, sub)
@@ -172,6 +181,7 @@ class _Builder:
 
 
 _MAP_TAG = "tag:yaml.org,2002:map"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
 _SEQ_TAG = "tag:yaml.org,2002:seq"
 
 

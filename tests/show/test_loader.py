@@ -393,3 +393,20 @@ def test_shortest_accepted_intervals_give_a_finite_reference() -> None:
     t = np.linspace(0, 10, 100_001)
     for arr in show.reference.sample(t):
         assert np.isfinite(arr).all()
+
+
+def test_merge_keys_may_be_overridden_but_written_keys_not_repeated(tmp_path: Path) -> None:
+    # was: "formations[1].t: duplicate key 't'" for a key overriding a merged one
+    text = HEAD.replace(
+        "  - {t: 0, offsets: [[0, 0], [4, 0], [0, 4]]}\n",
+        "  - &kf {t: 0, offsets: [[0, 0], [4, 0], [0, 4]]}\n  - <<: *kf\n    t: 5\n",
+    )
+    p = tmp_path / "merge.yaml"
+    p.write_text(text + "duration_s: 10\n", encoding="utf-8")
+    show = load_show(p)
+    assert [k.t_s for k in show.keyframes] == [0.0, 5.0]
+    np.testing.assert_array_equal(show.keyframes[1].offsets_enu_m, show.keyframes[0].offsets_enu_m)
+    again = text.replace("    t: 5\n", "    t: 5\n    t: 6\n")
+    assert file_errors(tmp_path, again + "duration_s: 10\n") == [
+        "F:8: formations[1].t: duplicate key 't' (first at line 7): expected each key once"
+    ]
