@@ -84,7 +84,11 @@ def fly_cmd(
         ),
     ] = False,
     backend: Annotated[
-        str, typer.Option("--backend", help="pymavlink (default) or mavsdk (PX4 only).")
+        str,
+        typer.Option(
+            "--backend",
+            help="pymavlink (default; PX4 and ArduPilot) or mavsdk (MAVSDK 4, PX4, --udp).",
+        ),
     ] = "pymavlink",
     discover_timeout: Annotated[
         float, typer.Option("--discover-timeout", help="Seconds to wait for the vehicles.")
@@ -92,6 +96,7 @@ def fly_cmd(
 ) -> None:
     """Fly SHOW: discover, check, arm, take off, run the show clock, land, report."""
     from showctl.fly import FlyConfig, fly, open_fleet
+    from showctl.link.fleet import Fleet
     from showctl.link.messages import SETPOINT_KINDS
     from showctl.show import load_show
 
@@ -140,16 +145,15 @@ def fly_cmd(
             emu_flavor = "px4" if flavor == "auto" else flavor
             udp_specs = stack.enter_context(_sitl(show, count, emu_flavor, signing_key))
         if backend == "mavsdk":
-            raise UsageError(
-                "--backend mavsdk is not available in this version: fly with the default "
-                "pymavlink backend (it flies PX4 and ArduPilot)"
-            )
+            from showctl.link.mavsdk_backend import open_mavsdk_fleet
+
+            fleet: Fleet = open_mavsdk_fleet(udp_specs, signing_key=signing_key, tcp=tcp_specs)
         else:
             fleet = open_fleet(
                 udp=udp_specs, tcp=tcp_specs, signing_key=signing_key, log_dir=log, flavor=flavor
             )
-            stack.callback(fleet.close)
-            report = fly(show, fleet, config)
+        stack.callback(fleet.close)
+        report = fly(show, fleet, config)
     keys = (
         "outcome",
         "final_formation_error_m",

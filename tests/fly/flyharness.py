@@ -56,6 +56,7 @@ def fly_sitl(
     log_dir: Path | None = None,
     settle_s: float = 0.0,
     tcp: bool = False,
+    backend: str = "pymavlink",
     **emu: Any,
 ) -> FlyRun:
     """Start the emulator for ``show_file``, fly it, stop, return report/error + truth.
@@ -84,14 +85,19 @@ def fly_sitl(
         clock = emulator.sim_time if cfg.speedup != 1.0 else None
         udp = [f"127.0.0.1:{ports[0]}-{ports[-1]}"] if ports else []
         tcp_spec = [",".join(f"127.0.0.1:{p}" for p in emulator.tcp_ports)] if tcp else []
-        fleet = open_fleet(
-            udp=udp,
-            tcp=tcp_spec,
-            signing_key=signing_key_fly,
-            flavor=fleet_flavor,
-            log_dir=log_dir,
-            clock=clock,
-        )
+        if backend == "mavsdk":
+            from showctl.link.mavsdk_backend import open_mavsdk_fleet
+
+            fleet = open_mavsdk_fleet(udp)
+        else:
+            fleet = open_fleet(
+                udp=udp,
+                tcp=tcp_spec,
+                signing_key=signing_key_fly,
+                flavor=fleet_flavor,
+                log_dir=log_dir,
+                clock=clock,
+            )
         flight = Flight(show, fleet, fc, AbortSignal())
         th = None
         if during is not None:

@@ -25,7 +25,12 @@ SHOW = str(DATA / "triangle_short.yaml")
         ([SHOW, "--sitl", "x"], "vehicle count"),
         ([SHOW, "--sitl", "2"], "at least"),
         ([SHOW, "5"], "goes with --sitl"),
-        ([SHOW, "--udp", "127.0.0.1:29999", "--backend", "mavsdk"], "not available"),
+        (
+            [SHOW, "--udp", "127.0.0.1:29999", "--backend", "mavsdk", "--signing-key", "00" * 32],
+            "signing",
+        ),
+        ([SHOW, "--tcp", "127.0.0.1:5760", "--backend", "mavsdk"], "--udp only"),
+        ([SHOW, "--udp", "127.0.0.1:29999", "--backend", "grpc"], "--backend"),
     ],
 )
 def test_bad_options_are_one_clear_line(args, needle):

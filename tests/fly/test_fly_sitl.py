@@ -59,6 +59,13 @@ def test_triangle_ardupilot_with_signing_both_sides():
 
 
 @pytest.mark.timeout(120)
+def test_triangle_px4_with_the_mavsdk_backend():
+    """The same fly sequence with MAVSDK 4 in-process owning the links (PX4 only)."""
+    run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", backend="mavsdk", speedup=2.0)
+    _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
+
+
+@pytest.mark.timeout(120)
 @pytest.mark.parametrize("setpoint", ["velocity", "acceleration"])
 def test_ardupilot_over_tcp_with_other_setpoint_kinds(setpoint):
     """ArduPilot SITL's transport (TCP 5760 + 10 i) and the other --setpoint type_masks."""
