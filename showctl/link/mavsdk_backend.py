@@ -137,9 +137,18 @@ class MavsdkFleet(Fleet):
     def __init__(
         self, specs: Sequence[EndpointSpec], *, clock: Callable[[], float] = time.monotonic
     ) -> None:
-        from mavsdk import ComponentType, Configuration, Mavsdk
+        from mavsdk import ComponentType, Configuration, LogLevel, Mavsdk, log_subscribe
 
         super().__init__([], flavor="px4", clock=clock)
+        self.mavsdk_warnings: list[str] = []
+
+        def quiet(level: Any, message: str, _file: str | None, _line: int) -> bool:
+            # MAVSDK logs every discovery at Debug/Info on stdout; keep warnings for the report
+            if int(level) >= int(LogLevel.WARN):
+                self.mavsdk_warnings.append(message)
+            return True
+
+        log_subscribe(quiet)
         self.networks = [_MavsdkNetwork(0, specs)]  # type: ignore[list-item]
         cap = max(64, 2 * len(specs))
         self.pos_ned_m = np.full((cap, 3), np.nan)
