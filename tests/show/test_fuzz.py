@@ -81,12 +81,13 @@ def _check_error(exc: ShowFileError, fname: str, n_lines: int) -> None:
 
 def _load_text(tmp: Path, text: str | bytes) -> Show | None:
     p = tmp / next(_PATHS)
+    # YAML also breaks lines at \r, NEL, LS and PS; splitlines() counts those (and a few more)
     if isinstance(text, bytes):
         p.write_bytes(text)
-        n_lines = text.count(b"\n") + 1
+        n_lines = len(text.decode("utf-8", "replace").splitlines()) + 1
     else:
         p.write_text(text, encoding="utf-8", errors="surrogatepass")
-        n_lines = text.count("\n") + 1
+        n_lines = len(text.splitlines()) + 1
     try:
         return load_show(p)
     except ShowFileError as exc:  # anything else propagates and fails the test
@@ -196,6 +197,24 @@ def test_schema_shaped_mappings_never_crash_the_loader(tmp: Path, doc: dict[str,
 @given(text=st.text(max_size=300))
 def test_arbitrary_text_never_crashes_the_loader(tmp: Path, text: str) -> None:
     _load_text(tmp, text)
+
+
+TOKENS = [
+    "&a ", "&b ", "*a", "*b", "<<: ", "<<: [*a, *b]", "!!str ", "!!int ", "!!float ", "!!map ",
+    "!!seq ", "!!set ", "!!binary ", "!!timestamp ", "!!python/tuple ", "!x ", "? ", "- ", "{",
+    "}", "[", "]", ", ", ": ", "\n", "  ", "    ", "---\n", "...\n", "#c", "'", '"', "|\n", ">\n",
+    "~", "null", "true", "1", "-1", "1e3", ".inf", ".nan", "0x1F", "2020-13-45", "1:20",
+    "version: 1\n", "drones: 3\n", "duration_s: 10\n", "formations:\n", "t: 0", "offsets: ",
+    "[[0, 0], [1, 0], [0, 1]]", "graph: {kind: ring}\n", "\t", "\r\n", "\\", "%YAML 1.1\n",
+    "%TAG ! tag:x,2000:\n", "\x85", "\ufeff",
+]  # fmt: skip
+
+
+@SETTINGS
+@given(parts=st.lists(st.sampled_from(TOKENS) | st.text(max_size=3), max_size=40))
+def test_yaml_token_soup_never_crashes_the_loader(tmp: Path, parts: list[str]) -> None:
+    # anchors, aliases, merges, tags, directives and flow/block mixes in any order
+    _load_text(tmp, "".join(parts))
 
 
 @SETTINGS
