@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,3 +76,13 @@ def check(messages: list[str], fname: str, expected: list[Expected]) -> None:
             assert g.rest.startswith(e.path + ": "), f"path: expected {e.path!r}:\n{m}"
             assert e.message in g.rest[len(e.path) + 2 :], f"expected {e.message!r} in:\n{m}"
         assert "Traceback" not in m
+
+
+def showctl_exe() -> str:
+    """The ``showctl`` console script: on PATH, else beside this interpreter (unactivated venv)."""
+    exe = shutil.which("showctl")
+    if exe is None:
+        cand = Path(sys.executable).with_name("showctl")
+        assert cand.exists(), "the showctl console script is not installed (pip install -e .)"
+        exe = str(cand)
+    return exe

@@ -8,9 +8,7 @@ console script (exit 2, no traceback, every expected line present).
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -29,6 +27,7 @@ from ._corpus import (
     corpus_files,
     expected_index,
     parse,
+    showctl_exe,
 )
 
 INDEX = expected_index()
@@ -104,15 +103,6 @@ def test_cli_runner_good_and_bad_together_reports_both() -> None:
     check(_cli_errors(r.stderr), str(bad), INDEX[bad.name])
 
 
-def _showctl() -> list[str]:
-    exe = shutil.which("showctl")
-    if exe is None:  # the console script of this venv, next to its python
-        cand = Path(sys.executable).with_name("showctl")
-        assert cand.exists(), "the showctl console script is not installed"
-        exe = str(cand)
-    return [exe]
-
-
 @pytest.mark.timeout(120)
 def test_real_showctl_validates_the_whole_corpus_in_one_call(tmp_path: Path) -> None:
     missing = tmp_path / "missing.yaml"
@@ -120,7 +110,7 @@ def test_real_showctl_validates_the_whole_corpus_in_one_call(tmp_path: Path) -> 
     folder.mkdir()
     paths = [str(p) for p in FILES] + [str(missing), str(folder)]
     proc = subprocess.run(
-        _showctl() + ["validate", *paths],
+        [showctl_exe(), "validate", *paths],
         capture_output=True,
         text=True,
         timeout=110,

@@ -5,7 +5,6 @@ The folder grows as shows are added, so it is globbed, never listed.
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from typer.testing import CliRunner
 from showctl.cli import app
 from showctl.show import Show, load_show
 
-from ._corpus import ROOT, SHOWS_DIR
+from ._corpus import ROOT, SHOWS_DIR, showctl_exe
 
 SHOWS = sorted(SHOWS_DIR.glob("*.yaml"))
 runner = CliRunner()
@@ -86,10 +85,8 @@ def test_cli_runner_validates_every_show() -> None:
 
 @pytest.mark.timeout(60)
 def test_real_showctl_validates_every_show() -> None:
-    exe = shutil.which("showctl")
-    assert exe is not None, "the showctl console script is not on PATH"
     proc = subprocess.run(
-        [exe, "validate", *map(str, SHOWS)],
+        [showctl_exe(), "validate", *map(str, SHOWS)],
         capture_output=True,
         text=True,
         timeout=55,
