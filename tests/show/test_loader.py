@@ -410,3 +410,19 @@ def test_merge_keys_may_be_overridden_but_written_keys_not_repeated(tmp_path: Pa
     assert file_errors(tmp_path, again + "duration_s: 10\n") == [
         "F:8: formations[1].t: duplicate key 't' (first at line 7): expected each key once"
     ]
+
+
+def test_the_issue_example_message_verbatim(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # issue 2: `shows/bad.yaml:12: formations[1].offsets: expected 3 rows (one per drone), got 2`
+    (tmp_path / "shows").mkdir()
+    lines = HEAD.splitlines() + ["  - t: 5", "    offsets:", "      - [0, 0]", "      - [1, 1]"]
+    lines = lines[:3] + ["# padding"] * 5 + lines[3:]  # put formations[1].offsets on line 12
+    (tmp_path / "shows" / "bad.yaml").write_text("\n".join(lines) + "\nduration_s: 10\n")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ShowFileError) as info:
+        load_show("shows/bad.yaml")
+    assert info.value.messages == [
+        "shows/bad.yaml:12: formations[1].offsets: expected 3 rows (one per drone), got 2"
+    ]
