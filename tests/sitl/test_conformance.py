@@ -21,7 +21,7 @@ from sitl import Emulator, EmulatorConfig, free_tcp_ports, free_udp_ports
 TRACES = Path("/work/shared/traces")
 PX4_TRACE = TRACES / "px4-1.16-sih-offboard.tlog"
 AP_TRACE = TRACES / "arducopter-4.7-sitl-guided.tlog"
-SPEEDUP = 4.0  # ArduPilot: few streams
+SPEEDUP = 6.0  # ArduPilot: few streams
 PX4_SPEEDUP = 2.0  # PX4 streams ~600 messages/s unasked: keep the wall rate moderate
 
 
