@@ -7,7 +7,7 @@ show is a grid of N drones (4 m spacing) that expands by 20 % and holds, 10 s of
 
 Prints one JSON object: per N the loop period p50/p99/max during the show, messages received and
 lost, and ``max_vehicles_p99_under_60ms`` for the pymavlink backend (and the MAVSDK backend's
-figure when ``--mavsdk`` is given and that backend is available).
+figure for the sizes given with ``--mavsdk-sizes``).
 
 Usage::
 
@@ -81,6 +81,7 @@ def run_one(
     fly_core: int | None,
     emu_core: int | None,
     verbose: bool = False,
+    backend: str = "pymavlink",
 ) -> dict[str, Any]:
     """Fly one N-drone show against a separate emulator process; return the figures."""
     from showctl.fly import Flight, FlyConfig, open_fleet
@@ -116,6 +117,13 @@ def run_one(
         "--quiet",
         *emu_args,
     ]
+    # our sockets first: the emulator's ephemeral ports could land in the chosen free block
+    if backend == "mavsdk":
+        from showctl.link.mavsdk_backend import open_mavsdk_fleet
+
+        fleet = open_mavsdk_fleet(udp)
+    else:
+        fleet = open_fleet(udp=udp, flavor="auto")
     emu = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         if emu_core is not None:
@@ -123,8 +131,8 @@ def run_one(
         time.sleep(0.5)
         if emu.poll() is not None:
             err = emu.stderr.read() if emu.stderr else ""
+            fleet.close()
             return {"vehicles": n, "outcome": f"emulator failed: {err.strip()}"}
-        fleet = open_fleet(udp=udp, flavor="auto")
         t_start = time.monotonic()
 
         def echo(text: str) -> None:
@@ -171,6 +179,18 @@ def run_one(
     }
 
 
+def _best(results: list[dict[str, Any]], limit_ms: float) -> int:
+    """Largest N that completed with loop period p99 under ``limit_ms``."""
+    ok = [
+        r["vehicles"]
+        for r in results
+        if r.get("outcome") == "completed"
+        and r.get("loop_period_p99_ms") is not None
+        and r["loop_period_p99_ms"] < limit_ms
+    ]
+    return max(ok) if ok else 0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="50,100,200,250,300")
@@ -178,6 +198,11 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=20.0)
     ap.add_argument("--p99-limit-ms", type=float, default=60.0)
     ap.add_argument("--verbose", action="store_true", help="print fly's progress to stderr")
+    ap.add_argument(
+        "--mavsdk-sizes",
+        default="",
+        help="also fly these sizes with --backend mavsdk (PX4), e.g. 50,100",
+    )
     args = ap.parse_args()
     cores = sorted(os.sched_getaffinity(0))
     fly_core = cores[0]
@@ -195,13 +220,19 @@ def main() -> None:
         )
         results.append(r)
         print(json.dumps(r), file=sys.stderr)
-    ok = [
-        r["vehicles"]
-        for r in results
-        if r["outcome"] == "completed"
-        and r["loop_period_p99_ms"] is not None
-        and r["loop_period_p99_ms"] < args.p99_limit_ms
-    ]
+    mv_results = []
+    for n in (int(x) for x in args.mavsdk_sizes.split(",") if x):
+        r = run_one(
+            n,
+            flavor="px4",
+            rate_hz=args.rate,
+            fly_core=fly_core,
+            emu_core=emu_core,
+            verbose=args.verbose,
+            backend="mavsdk",
+        )
+        mv_results.append(r)
+        print(json.dumps({"backend": "mavsdk", **r}), file=sys.stderr)
     work_ok = [
         r["vehicles"]
         for r in results
@@ -216,11 +247,12 @@ def main() -> None:
         "fly_core": fly_core,
         "emulator_core": emu_core,
         "p99_limit_ms": args.p99_limit_ms,
-        "max_vehicles_p99_under_60ms": max(ok) if ok else 0,
+        "max_vehicles_p99_under_60ms": _best(results, args.p99_limit_ms),
         "note": "loop_work is fly's own compute per tick (poll, control, send, log); the end-to-"
         "end period also carries scheduling jitter from the machine and the emulator process",
         "max_vehicles_work_p99_under_60ms": max(work_ok) if work_ok else 0,
-        "mavsdk_backend": "not measured: the MAVSDK backend is not implemented (see report)",
+        "mavsdk_max_vehicles_p99_under_60ms": _best(mv_results, args.p99_limit_ms),
+        "mavsdk_runs": mv_results,
         "runs": results,
     }
     print(json.dumps(out, indent=2))

@@ -4,23 +4,13 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from showctl.cli._app import app, guarded
 from showctl.errors import UsageError
-
-
-@contextlib.contextmanager
-def _sitl(show: Any, count: int, flavor: str, signing_key: str | None) -> Iterator[list[str]]:
-    """Start the built-in emulator on free loopback UDP ports; yield the ``--udp`` specs."""
-    from showctl.link.sitl_adapter import start_emulator
-
-    with start_emulator(show, count=count, flavor=flavor, signing_key=signing_key) as specs:
-        yield specs
 
 
 @app.command("fly")
@@ -141,9 +131,13 @@ def fly_cmd(
         echo=lambda s: typer.echo(s, err=True),
     )
     with contextlib.ExitStack() as stack:
+        emu_cfg = None
         if sitl is not None:
+            from showctl.link.sitl_adapter import emulator_config, udp_specs_for
+
             emu_flavor = "px4" if flavor == "auto" else flavor
-            udp_specs = stack.enter_context(_sitl(show, count, emu_flavor, signing_key))
+            emu_cfg = emulator_config(show, count=count, flavor=emu_flavor, signing_key=signing_key)
+            udp_specs = udp_specs_for(emu_cfg)
         if backend == "mavsdk":
             from showctl.link.mavsdk_backend import open_mavsdk_fleet
 
@@ -153,6 +147,10 @@ def fly_cmd(
                 udp=udp_specs, tcp=tcp_specs, signing_key=signing_key, log_dir=log, flavor=flavor
             )
         stack.callback(fleet.close)
+        if emu_cfg is not None:  # after our sockets are bound (see sitl_adapter.run_emulator)
+            from showctl.link.sitl_adapter import run_emulator
+
+            stack.enter_context(run_emulator(emu_cfg))
         report = fly(show, fleet, config)
     keys = (
         "outcome",

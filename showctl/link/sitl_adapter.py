@@ -80,20 +80,18 @@ def emulator_config(
     )
 
 
+def udp_specs_for(cfg: Any) -> list[str]:
+    """The ``--udp`` spec that listens where the emulator of ``cfg`` sends (one port each)."""
+    n = int(cfg.n_vehicles)
+    return [f"{cfg.host}:{cfg.base_port}-{cfg.base_port + n - 1}"]
+
+
 @contextlib.contextmanager
-def start_emulator(
-    show: Any,
-    *,
-    count: int = 0,
-    flavor: str = "px4",
-    signing_key: str | None = None,
-    **extra: Any,
-) -> Iterator[list[str]]:
-    """Run the emulator for the show; yields the ``--udp`` specs (loopback) to fly against."""
+def run_emulator(cfg: Any) -> Iterator[Any]:
+    """Run the emulator of ``cfg`` (open the ground station's sockets *before* this: the
+    emulator's own sockets take ephemeral ports that could land in a free block chosen
+    earlier)."""
     from sitl import Emulator
 
-    cfg = emulator_config(show, count=count, flavor=flavor, signing_key=signing_key, **extra)
-    emu = Emulator(cfg)
-    ports = emu.ports
-    with emu:
-        yield [f"{cfg.host}:{ports[0]}-{ports[-1]}"]
+    with Emulator(cfg) as emu:
+        yield emu

@@ -43,6 +43,25 @@ def min_true_distance(truth: dict[str, Any], skip: tuple[int, ...] = ()) -> floa
     return best
 
 
+def _open(
+    backend: str,
+    udp: list[str],
+    tcp: list[str],
+    key: str | None,
+    flavor: str,
+    log_dir: Path | None,
+    cfg: Any,
+    clock: Any,
+) -> Any:
+    if backend == "mavsdk":
+        from showctl.link.mavsdk_backend import open_mavsdk_fleet
+
+        return open_mavsdk_fleet(udp)
+    return open_fleet(
+        udp=udp, tcp=tcp, signing_key=key, flavor=flavor, log_dir=log_dir, clock=clock
+    )
+
+
 def fly_sitl(
     show_file: str | Path,
     *,
@@ -79,25 +98,20 @@ def fly_sitl(
     fc.echo = events.append
     fc.log_dir = log_dir
     report = error = None
-    with Emulator(cfg) as emulator:
-        ports = emulator.ports
-        # with emulator speedup, fly runs on the emulator's clock (sim seconds), honestly
-        clock = emulator.sim_time if cfg.speedup != 1.0 else None
-        udp = [f"127.0.0.1:{ports[0]}-{ports[-1]}"] if ports else []
-        tcp_spec = [",".join(f"127.0.0.1:{p}" for p in emulator.tcp_ports)] if tcp else []
-        if backend == "mavsdk":
-            from showctl.link.mavsdk_backend import open_mavsdk_fleet
-
-            fleet = open_mavsdk_fleet(udp)
-        else:
-            fleet = open_fleet(
-                udp=udp,
-                tcp=tcp_spec,
-                signing_key=signing_key_fly,
-                flavor=fleet_flavor,
-                log_dir=log_dir,
-                clock=clock,
-            )
+    # our sockets first: the emulator's ephemeral ports could land in the chosen free block
+    clock = None
+    if cfg.tcp_base_port is None:
+        udp = [f"127.0.0.1:{cfg.base_port}-{cfg.base_port + cfg.n_vehicles - 1}"]
+        fleet = _open(backend, udp, [], signing_key_fly, fleet_flavor, log_dir, cfg, None)
+    emulator = Emulator(cfg)
+    if cfg.speedup != 1.0:  # fly runs on the emulator's clock (sim seconds), honestly
+        clock = emulator.sim_time
+        if cfg.tcp_base_port is None:
+            fleet.clock = clock
+    with emulator:
+        if cfg.tcp_base_port is not None:  # TCP: the emulator listens, we connect
+            tcp_spec = [",".join(f"127.0.0.1:{p}" for p in emulator.tcp_ports)]
+            fleet = _open(backend, [], tcp_spec, signing_key_fly, fleet_flavor, log_dir, cfg, clock)
         flight = Flight(show, fleet, fc, AbortSignal())
         th = None
         if during is not None:

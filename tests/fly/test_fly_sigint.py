@@ -29,28 +29,30 @@ def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor):
 
     show_file = DATA / "triangle_short.yaml"
     cfg = emulator_config(load_show(show_file), flavor=flavor)
-    with Emulator(cfg) as emu:
-        ports = emu.ports
-        cmd = [
-            sys.executable,
-            "-m",
-            "showctl",
-            "fly",
-            str(show_file),
-            "--udp",
-            f"127.0.0.1:{ports[0]}-{ports[-1]}",
-            "--yes",
-            "--json",
-            str(tmp_path / "report.json"),
-        ]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        proc = subprocess.Popen(
-            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
-        )
-        lines: list[str] = []
-        th = threading.Thread(target=_reader, args=(proc.stderr, lines), daemon=True)
-        th.start()
-        try:
+    ports = [cfg.base_port + i for i in range(cfg.n_vehicles)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "showctl",
+        "fly",
+        str(show_file),
+        "--udp",
+        f"127.0.0.1:{ports[0]}-{ports[-1]}",
+        "--yes",
+        "--json",
+        str(tmp_path / "report.json"),
+    ]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    lines: list[str] = []
+    th = threading.Thread(target=_reader, args=(proc.stderr, lines), daemon=True)
+    th.start()
+    try:
+        # fly binds its ports first, then the vehicles boot (as an operator would do it)
+        end = time.monotonic() + 30
+        while time.monotonic() < end and not any("waiting for" in x for x in lines):
+            time.sleep(0.05)
+        with Emulator(cfg) as emu:
             end = time.monotonic() + 60
             while time.monotonic() < end and not any("show started" in x for x in lines):
                 time.sleep(0.05)
@@ -59,13 +61,13 @@ def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor):
             assert emu.snapshot()["armed"].all()
             proc.send_signal(signal.SIGINT)
             rc = proc.wait(timeout=60)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        th.join(5)
-        snap = emu.snapshot()
-        truth = emu.truth()
+            snap = emu.snapshot()
+            truth = emu.truth()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    th.join(5)
     text = "\n".join(lines)
     assert rc == 130, text
     assert "hold" in text and "all vehicles disarmed" in text, text
