@@ -50,7 +50,8 @@ async def _flight(emu: Emulator, port: int) -> dict[str, float]:
 
         async def armable() -> bool:
             h = await telemetry.health()
-            return bool(h.is_armable)
+            return bool(h.is_armable and h.is_global_position_ok and h.is_home_position_ok
+                        and h.is_local_position_ok)
 
         assert await _until(armable, 10.0)  # as a careful client: arm once PX4 says it can
         await action.arm()
