@@ -130,3 +130,19 @@ def test_integrator_matches_showctl_simulator_on_the_same_inputs():
     pos, vel = ref.states()
     np.testing.assert_allclose(s.pos_enu_m, pos, atol=1e-9)
     np.testing.assert_allclose(s.vel_enu_m_s, vel, atol=1e-9)
+
+
+@pytest.mark.timeout(20)
+def test_latency_delays_both_ways(emu_factory):
+    import time
+
+    emu, (g,) = emu_factory(faults=FaultConfig(latency_ms=100.0, jitter_ms=5.0),
+                            gps_fix_delay_s=0.1, ekf_ready_delay_s=0.1)
+    rtts = []
+    for _ in range(3):
+        t0 = time.monotonic()
+        acks = g.command(1, mavc.MAV_CMD_REQUEST_MESSAGE, mavc.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        assert acks
+        rtts.append(time.monotonic() - t0)
+    assert min(rtts) >= 0.2  # 100 ms up + 100 ms down
+    assert max(rtts) < 0.6
