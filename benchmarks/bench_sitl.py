@@ -58,8 +58,13 @@ def _receiver(ports: list[int], duration_s: float, out: Any, ready: Any) -> None
                     continue
                 if len(data) >= 10 and data[0] == 0xFD:
                     msg_id = data[7] | (data[8] << 8) | (data[9] << 16)
-                    key_name = ("LOCAL_POSITION_NED" if msg_id == _LPN else
-                                "HEARTBEAT" if msg_id == _HB else "other")
+                    key_name = (
+                        "LOCAL_POSITION_NED"
+                        if msg_id == _LPN
+                        else "HEARTBEAT"
+                        if msg_id == _HB
+                        else "other"
+                    )
                     counts[key_name] += 1
     out.put(counts)
 
@@ -73,18 +78,40 @@ def main() -> None:
     n = ns.vehicles
     networks = max(1, -(-n // 250))
     base = free_udp_ports(networks)[0]
-    streams = {name: 0.0 for name in (
-        "SYS_STATUS", "EXTENDED_SYS_STATE", "BATTERY_STATUS", "GPS_RAW_INT",
-        "GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION", "HOME_POSITION",
-        "GPS_GLOBAL_ORIGIN", "ALTITUDE", "VFR_HUD", "TIMESYNC", "SYSTEM_TIME")}
+    streams = {
+        name: 0.0
+        for name in (
+            "SYS_STATUS",
+            "EXTENDED_SYS_STATE",
+            "BATTERY_STATUS",
+            "GPS_RAW_INT",
+            "GLOBAL_POSITION_INT",
+            "ATTITUDE",
+            "ATTITUDE_QUATERNION",
+            "HOME_POSITION",
+            "GPS_GLOBAL_ORIGIN",
+            "ALTITUDE",
+            "VFR_HUD",
+            "TIMESYNC",
+            "SYSTEM_TIME",
+        )
+    }
     streams.update({"LOCAL_POSITION_NED": 10.0, "HEARTBEAT": 1.0})
-    cfg = EmulatorConfig(n_vehicles=n, flavor=ns.flavor, shared_port=base, networks=networks,
-                         stream_hz=streams, truth_hz=0.0, gps_fix_delay_s=0.5,
-                         ekf_ready_delay_s=0.5)
+    cfg = EmulatorConfig(
+        n_vehicles=n,
+        flavor=ns.flavor,
+        shared_port=base,
+        networks=networks,
+        stream_hz=streams,
+        truth_hz=0.0,
+        gps_fix_delay_s=0.5,
+        ekf_ready_delay_s=0.5,
+    )
     q: mp.Queue = mp.Queue()  # type: ignore[type-arg]
     ready = mp.Event()
-    rx = mp.Process(target=_receiver, args=([base + k for k in range(networks)], ns.duration, q,
-                                            ready))
+    rx = mp.Process(
+        target=_receiver, args=([base + k for k in range(networks)], ns.duration, q, ready)
+    )
     rx.start()
     ready.wait(10)
     emu = Emulator(cfg)
@@ -120,7 +147,8 @@ def main() -> None:
         "sent_local_position_ned_hz_per_vehicle": round((lpn1 - lpn0) / wall / n, 3),
         "sent_heartbeat_hz_per_vehicle": round((hb1 - hb0) / wall / n, 3),
         "received_local_position_ned_hz_per_vehicle": round(
-            counts["LOCAL_POSITION_NED"] / ns.duration / n, 3),
+            counts["LOCAL_POSITION_NED"] / ns.duration / n, 3
+        ),
         "received_heartbeat_hz_per_vehicle": round(counts["HEARTBEAT"] / ns.duration / n, 3),
         "target": {"local_position_ned_hz": 10.0, "heartbeat_hz": 1.0, "cpu_fraction_max": 1.0},
     }
