@@ -326,6 +326,23 @@ def _prune_unions(items: list[_PErr]) -> list[_PErr]:
     return out
 
 
+# what each required key holds, for "missing required key" messages
+_REQUIRED_EXPECT = {
+    "version": "version: 1",
+    "drones": "the drone count or a list of {id, sysid, start}",
+    "formations": "a list of keyframes {t, offsets or shape}",
+    "duration_s": "the show's length, s (> 0)",
+    "t": "the time it is reached, s (>= 0)",
+    "id": "the drone's number (1..N, in order)",
+    "kind": "the shape: circle, grid, line or sphere",
+    "amplitude_m": "[x, y(, z)] for all drones or one row per drone, m",
+    "period_s": "the period, s (> 0)",
+    "rgb": "[r, g, b] (0..255) or one row per drone",
+    "lat": "the latitude, degrees (-90..90)",
+    "lon": "the longitude, degrees (-180..180)",
+}
+
+
 def _num(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
@@ -388,7 +405,10 @@ def _pydantic_errors(exc: pydantic.ValidationError, data: Any, errs: _Errors) ->
             errs.add(path, f"unknown key {_short(str(key))}{extra}", key=True)
             continue
         if "missing" in types:
-            errs.add(path[:-1] if path else path, f"missing required key '{path[-1]}'")
+            key = str(path[-1]) if path else "?"
+            want = _REQUIRED_EXPECT.get(key)
+            tail = f": expected {want}" if want else ""
+            errs.add(path[:-1] if path else path, f"missing required key '{key}'{tail}")
             continue
         name = next((p for p in reversed(path) if isinstance(p, str)), "")
         if path == ("version",):

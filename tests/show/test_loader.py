@@ -426,3 +426,12 @@ def test_the_issue_example_message_verbatim(
     assert info.value.messages == [
         "shows/bad.yaml:12: formations[1].offsets: expected 3 rows (one per drone), got 2"
     ]
+
+
+def test_every_required_key_has_an_expectation_for_its_missing_message() -> None:
+    from showctl.show import schema as S
+    from showctl.show.load import _REQUIRED_EXPECT
+
+    models = [m for m in vars(S).values() if isinstance(m, type) and issubclass(m, S.BaseModel)]
+    required = {k for m in models for k, f in m.model_fields.items() if f.is_required()}
+    assert required <= set(_REQUIRED_EXPECT), required - set(_REQUIRED_EXPECT)

@@ -9,7 +9,7 @@
 version_2.yaml:
   - {line: 2, path: version, message: "expected 1 (the only show-file version), got 2"}
 version_missing.yaml:
-  - {line: 2, path: (top level), message: "missing required key 'version'"}
+  - {line: 2, path: (top level), message: "missing required key 'version': expected version: 1"}
 version_string.yaml:
   - {line: 2, path: version, message: "got '1'"}
 initial_rows.yaml:
@@ -184,7 +184,7 @@ controller_scalar.yaml:
 formations_empty.yaml:
   - {line: 15, path: formations, message: "expected at least 1 item(s), got []"}
 formations_missing.yaml:
-  - {line: 2, path: (top level), message: "missing required key 'formations'"}
+  - {line: 2, path: (top level), message: "missing required key 'formations': expected a list of keyframes"}
 negative_time.yaml:
   - {line: 16, path: "formations[0].t", message: "expected a number >= 0, got -1"}
 initial_rows_block.yaml:
@@ -194,7 +194,7 @@ drones_start_block.yaml:
 motion_start_after_end.yaml:
   - {line: 21, path: "motions[0].t_start_s", message: "expected t_start_s < duration_s (30), got 35"}
 keyframe_block_missing_t.yaml:
-  - {line: 17, path: "formations[1]", message: "missing required key 't'"}
+  - {line: 17, path: "formations[1]", message: "missing required key 't': expected the time it is reached, s (>= 0)"}
 several_errors.yaml:
   - {line: 2, path: version, message: "expected 1 (the only show-file version), got 3"}
   - {line: 5, path: initial, message: "expected 3 rows (one per drone), got 2"}
