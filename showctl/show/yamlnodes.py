@@ -86,7 +86,7 @@ def load_with_lines(text: str) -> LinedDocument:
     ------
     yaml.YAMLError
         On a syntax error (``yaml.MarkedYAMLError`` carries the line), or :class:`YAMLTooLarge`
-        for recursive aliases or an alias expansion beyond ``2 * len(text) + 10000`` nodes.
+        for recursive aliases or an alias expansion beyond ``2 * len(text) + 10**6`` nodes.
     """
     node = yaml.compose(text, Loader=_Loader)
     doc = LinedDocument(data=None)
@@ -94,7 +94,7 @@ def load_with_lines(text: str) -> LinedDocument:
         isinstance(node, yaml.ScalarNode) and node.value == "" and not node.tag.endswith(":str")
     ):
         return doc  # nothing, or only "---": an empty document (``lines`` stays empty)
-    b = _Builder(doc, _Constructor(), budget=2 * len(text) + 10_000)
+    b = _Builder(doc, _Constructor(), budget=2 * len(text) + 1_000_000)
     doc.data = b.build(node, ())
     return doc
 

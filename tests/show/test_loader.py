@@ -435,3 +435,16 @@ def test_every_required_key_has_an_expectation_for_its_missing_message() -> None
     models = [m for m in vars(S).values() if isinstance(m, type) and issubclass(m, S.BaseModel)]
     required = {k for m in models for k, f in m.model_fields.items() if f.is_required()}
     assert required <= set(_REQUIRED_EXPECT), required - set(_REQUIRED_EXPECT)
+
+
+def test_heavy_but_honest_alias_reuse_loads(tmp_path: Path) -> None:
+    # 200 drones, 60 keyframes sharing two anchored offset lists: ~100k nodes from ~10 kB of text
+    a = "[" + ", ".join(f"[{i}, 0, 10]" for i in range(200)) + "]"
+    b = "[" + ", ".join(f"[{i}, 5, 12]" for i in range(200)) + "]"
+    frames = [f"  - {{t: 0, offsets: &a {a}}}", f"  - {{t: 1, offsets: &b {b}}}"]
+    frames += [f"  - {{t: {t}, offsets: *{'a' if t % 2 == 0 else 'b'}}}" for t in range(2, 60)]
+    text = "version: 1\ndrones: 200\ngraph: {kind: knn}\nformations:\n" + "\n".join(frames)
+    p = tmp_path / "big.yaml"
+    p.write_text(text + "\nduration_s: 60\n", encoding="utf-8")
+    show = load_show(p)
+    assert show.n == 200 and len(show.keyframes) == 60
