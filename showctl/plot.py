@@ -9,9 +9,10 @@ time (mean and max over drones). The PNG is written atomically.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
+
+from showctl.outputs import atomic_output
 
 
 def plot_simulation(result: Any, path: str | os.PathLike[str], *, title: str = "",
@@ -96,16 +97,9 @@ def plot_simulation(result: Any, path: str | os.PathLike[str], *, title: str = "
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    out = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent or ".")
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_output(path, "wb") as fh:
             fig.savefig(fh, format="png", dpi=110)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     finally:
         plt.close(fig)
-    return out
+    return Path(path)

@@ -11,15 +11,11 @@ from __future__ import annotations
 import copy
 import io
 import itertools
-import json
-import math
-import os
 import sys
-import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Annotated, Any
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -27,6 +23,7 @@ import yaml
 
 from showctl.cli._app import app, guarded
 from showctl.errors import UsageError
+from showctl.outputs import atomic_output, write_json
 
 # ---------------------------------------------------------------------------------------------
 # The seed paper's scenario and numbers (Tables 1-5)
@@ -98,56 +95,12 @@ def paper_figures(show: Any, avoidance: bool) -> tuple[str, dict[str, float]] | 
     return None
 
 
-# ---------------------------------------------------------------------------------------------
-# Atomic output
-
-@contextmanager
-def atomic_output(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
-    """Open a temporary file beside ``path``; rename it to ``path`` only on success."""
-    path = Path(path)
-    if not path.parent.exists():
-        raise UsageError(f"{path}: folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, mode) as fh:
-            yield fh
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _check_outputs(**outs: Path | None) -> None:
     """Fail before any work when an output's folder does not exist."""
     for opt, path in outs.items():
         if path is not None and not Path(path).resolve().parent.is_dir():
             name = "--" + opt.replace("_out", "").replace("_", "-")
             raise UsageError(f"{name} {path}: folder {Path(path).parent} does not exist")
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, complex):
-        return [x.real, x.imag]
-    return x
-
-
-def write_json(path: Path, data: Any) -> None:
-    """Write ``data`` as JSON atomically (non-finite floats become null)."""
-    with atomic_output(path) as fh:
-        json.dump(_jsonable(data), fh, indent=2)
-        fh.write("\n")
 
 
 def write_trajectory(path: Path, result: Any) -> None:

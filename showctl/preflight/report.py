@@ -8,14 +8,12 @@ passing report still says *how* safe the show is (closest approach, peak speeds,
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
+from showctl.outputs import jsonable, write_json
 
 
 @dataclass(frozen=True)
@@ -119,22 +117,8 @@ class PreflightReport:
             "checks": list(self.checks),
             "failed": self.failed_checks(),
             "findings": [f.as_dict() for f in self.findings],
-            "figures": _jsonable(self.figures),
+            "figures": jsonable(self.figures),
         }
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float):
-        return _num(obj)
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    return obj
 
 
 def _fmt(x: float | None) -> str:
@@ -178,19 +162,6 @@ def format_table(findings: list[Finding], max_rows: int = 40) -> str:
 
 
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` atomically (temporary file in the same folder, then
-    rename), so a reader never sees a half-written file."""
-    target = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(target))
-    fd, tmp = tempfile.mkstemp(prefix=".preflight-", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=2, allow_nan=False)
-            f.write("\n")
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    """Write ``data`` as strict JSON to ``path`` atomically (a reader never sees half a file)."""
+    write_json(path, data)
+
