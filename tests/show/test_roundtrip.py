@@ -95,3 +95,16 @@ def test_real_showctl_validates_every_show() -> None:
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     assert len(proc.stdout.splitlines()) == len(SHOWS)
+
+
+def test_every_show_satisfies_the_printed_json_schema() -> None:
+    # editors validate with `showctl schema`: it must accept every show the loader accepts
+    jsonschema = pytest.importorskip("jsonschema")
+    import json
+
+    r = runner.invoke(app, ["schema"])
+    assert r.exit_code == 0
+    validator = jsonschema.Draft202012Validator(json.loads(r.stdout))
+    for p in SHOWS:
+        errors = [e.message for e in validator.iter_errors(yaml.safe_load(p.read_text()))]
+        assert errors == [], (p.name, errors[:3])
