@@ -1000,9 +1000,11 @@ def _lights(m: S.ShowFile, n: int, errs: _Errors) -> Lights | None:
             errs.add(p, f"expected [r, g, b] or {n} rows (one per drone), got {len(rows)} rows")
             ok = False
             continue
-        for r in rows:
+        per_drone = bool(lk.rgb) and isinstance(lk.rgb[0], list)
+        for j, r in enumerate(rows):
             if len(r) != 3 or any(not 0 <= int(v) <= 255 for v in r):
-                errs.add(p, f"expected [r, g, b] with each 0..255, got {_short(r)}")
+                where = p + (j,) if per_drone else p
+                errs.add(where, f"expected [r, g, b] with each 0..255, got {_short(r)}")
                 ok = False
                 break
         else:

@@ -65,7 +65,7 @@ limit_negative.yaml:
 rgb_over_255.yaml:
   - {line: 20, path: "lights[0].rgb", message: "expected [r, g, b] with each 0..255, got [256, 0, 0]"}
 rgb_negative.yaml:
-  - {line: 20, path: "lights[0].rgb", message: "0..255, got [0, -1, 0]"}
+  - {line: 20, path: "lights[0].rgb[1]", message: "0..255, got [0, -1, 0]"}
 rgb_two_values.yaml:
   - {line: 20, path: "lights[0].rgb", message: "expected [r, g, b] with each 0..255, got [255, 0]"}
 rgb_float.yaml:
