@@ -331,12 +331,15 @@ class Flight:
         return self.fleet.vehicles[self.keys[int(k)]]
 
     def _sleep_until(self, t: float) -> None:
-        """Poll the fleet until clock time ``t`` (reading sockets while waiting)."""
+        """Poll the fleet until clock time ``t`` (reading sockets while waiting).
+
+        Short waits keep each batch of packets small, so the next tick starts on time.
+        """
         while True:
-            now = self.fleet.clock()
-            if now >= t:
+            left = t - self.fleet.clock()
+            if left <= 0.0005:
                 return
-            self.fleet.poll(min(t - now, 0.02))
+            self.fleet.poll(min(left, 0.005))
 
     def command_all(
         self,

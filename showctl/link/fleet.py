@@ -167,9 +167,9 @@ class Fleet:
 
         Returns the number of packets read. Also sends our 1 Hz GCS HEARTBEAT.
         """
-        now = self.clock()
         n = 0
         events = self._sel.select(timeout_s)
+        now = self.clock()  # after the wait: packets are stamped when they are read
         for key, _ in events:
             net, ep = key.data
             before = net.counters.packets
