@@ -123,8 +123,9 @@ class _Builder:
                 return self.c.construct_object(node, deep=True)
             except yaml.YAMLError:
                 raise
-            except (ValueError, TypeError, KeyError, AttributeError, OverflowError):
-                # PyYAML's constructors raise bare errors for e.g. 2020-13-45 or !!int abc
+            except Exception:  # any failure of a PyYAML constructor on input is the input's
+                # they raise bare ValueError, IndexError, KeyError, ... for e.g. 2020-13-45,
+                # !!int abc, an empty !!int
                 raise yaml.constructor.ConstructorError(
                     None,
                     None,

@@ -193,6 +193,8 @@ def test_keys_with_newlines_keep_errors_on_one_line() -> None:
         ("!!float abc", "cannot read 'abc' as a float"),
         ("!!timestamp foo", "cannot read 'foo' as a timestamp"),
         ("!!bool maybe", "cannot read 'maybe' as a bool"),
+        ("!!int", "cannot read '' as an int"),  # IndexError inside PyYAML (hypothesis)
+        ("!!float", "cannot read '' as a float"),
         ("!foo {a: 1}", "unsupported tag '!foo'"),
         ("!!set {a, b}", "unsupported tag"),
     ],
