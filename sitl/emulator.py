@@ -36,6 +36,7 @@ from sitl.flavors import Behaviour, Flavor, PX4Flavor, make_flavor
 from sitl.network import Link, TcpServerLink, UdpLink, setup_signing
 from sitl.truth import TruthRecorder, write_truth
 from sitl.vehicle import Command, VehicleParams, VehicleState, on_ground, step
+from sitl.wire import pack as wire_pack
 
 MAV_RESULT = mavc  # MAV_RESULT_* constants live in the dialect module
 _MAX_PER_NETWORK = 250
@@ -162,6 +163,11 @@ class EmulatorConfig:
             if hz < 0:
                 raise ValueError(f"stream_hz.{name}: expected >= 0 Hz, got {hz}")
         self.faults.validate()
+
+
+def _m(cls: type, *args: Any) -> tuple[type, tuple[Any, ...]]:
+    """An outgoing message as (pymavlink class, constructor arguments), packed by sitl.wire."""
+    return cls, args
 
 
 def grid_positions(n: int, spacing_m: float) -> np.ndarray:
@@ -655,7 +661,10 @@ class Emulator:
         if self.faults.silent_at_s[i] <= self.t:
             return
         mav = self.senders[i]
-        buf = msg.pack(mav)
+        if isinstance(msg, tuple):
+            buf = wire_pack(mav, msg[0], msg[1])
+        else:
+            buf = msg.pack(mav)
         mav.seq = (mav.seq + 1) & 0xFF
         self.stats["msgs_out"] += 1
         if self.faults.lose_down():
@@ -672,19 +681,19 @@ class Emulator:
         """STATUSTEXT; longer than 50 bytes goes out in chunks (``id`` and ``chunk_seq``)."""
         raw = text.encode()
         if len(raw) <= 50:
-            self._send(i, mavc.MAVLink_statustext_message(severity, raw, 0, 0))
+            self._send(i, _m(mavc.MAVLink_statustext_message, severity, raw, 0, 0))
             return
         self._text_id = getattr(self, "_text_id", 0) % 65535 + 1
         chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)]
         if len(chunks[-1]) == 50:
             chunks.append(b"")  # a full last chunk needs an empty terminator
         for seq, chunk in enumerate(chunks):
-            self._send(i, mavc.MAVLink_statustext_message(severity, chunk, self._text_id, seq))
+            self._send(i, _m(mavc.MAVLink_statustext_message, severity, chunk, self._text_id, seq))
 
     def _ack(self, i: int, command: int, result: int, m: Any) -> None:
         self._send(
             i,
-            mavc.MAVLink_command_ack_message(
+            _m(mavc.MAVLink_command_ack_message,
                 command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()
             ),
         )
@@ -1201,11 +1210,10 @@ class Emulator:
         if self.armed[i]:
             base |= mavc.MAV_MODE_FLAG_SAFETY_ARMED
         ready = self._px4_ready(i) if self.px4 else bool(self.ekf_ok[i])
-        st = self.flavor.system_status(
-            np.array([self.armed[i]]), np.array([ready]), np.array([self.failsafe[i]]),
-            np.array([not self.ground[i]]),
-        )[0]
-        return mavc.MAVLink_heartbeat_message(
+        st = self.flavor.system_status_one(
+            bool(self.armed[i]), ready, bool(self.failsafe[i]), not bool(self.ground[i])
+        )
+        return _m(mavc.MAVLink_heartbeat_message,
             mavc.MAV_TYPE_QUADROTOR, self.flavor.autopilot, base, int(self.flavor.custom_of[m]),
             int(st), 3,
         )
@@ -1237,19 +1245,19 @@ class Emulator:
         present, enabled, health = self._sensor_bits(i)
         v_mv = int(self._voltage()[i] * 1000)
         cur = int(1500 if self.armed[i] and not self.ground[i] else 50)
-        return mavc.MAVLink_sys_status_message(
+        return _m(mavc.MAVLink_sys_status_message,
             present, enabled, health, 150, v_mv, cur, int(round(self.battery[i] * 100)),
             0, 0, 0, 0, 0, 0,
         )
 
     def _msg_ext_sys_state(self, i: int) -> Any:
         vtol = mavc.MAV_VTOL_STATE_UNDEFINED if self.px4 else mavc.MAV_VTOL_STATE_MC
-        return mavc.MAVLink_extended_sys_state_message(vtol, int(self.landed_state[i]))
+        return _m(mavc.MAVLink_extended_sys_state_message, vtol, int(self.landed_state[i]))
 
     def _msg_battery(self, i: int) -> Any:
         volts = [int(self._voltage()[i] * 1000)] + [65535] * 9
         rem = int(round(self.battery[i] * 100))
-        return mavc.MAVLink_battery_status_message(
+        return _m(mavc.MAVLink_battery_status_message,
             0, mavc.MAV_BATTERY_FUNCTION_ALL, mavc.MAV_BATTERY_TYPE_LIPO, 32767, volts,
             1500 if self.armed[i] else 50, int((1 - self.battery[i]) * 3300), -1, rem, 0,
             (mavc.MAV_BATTERY_CHARGE_STATE_OK if rem > 15
@@ -1259,14 +1267,14 @@ class Emulator:
     def _msg_gps_raw(self, i: int) -> Any:
         t_us = int(self.t * 1e6)
         if not self.gps_ok[i]:
-            return mavc.MAVLink_gps_raw_int_message(
+            return _m(mavc.MAVLink_gps_raw_int_message,
                 t_us if self.px4 else 0, mavc.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 0, 0, 0
             )
         lat, lon, alt = self._geodetic()[i]
         v = self.state.vel_enu_m_s[i]
         gs = math.hypot(v[0], v[1])
         cog = int((math.degrees(math.atan2(v[0], v[1])) % 360) * 100) if gs > 0.1 else 0
-        return mavc.MAVLink_gps_raw_int_message(
+        return _m(mavc.MAVLink_gps_raw_int_message,
             t_us, self.flavor.fix_type_ok, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
             70, 110, int(gs * 100), cog, 10, int(alt * 1000), 900, 1780, 400, 0,
         )
@@ -1276,7 +1284,7 @@ class Emulator:
             if self.px4:
                 return None  # PX4 publishes no global position before its estimate has one
             # ArduCopter sends it when asked, all zeros until the GPS has a fix (as traced)
-            return mavc.MAVLink_global_position_int_message(self._boot_ms(), 0, 0, 0, 0, 0, 0,
+            return _m(mavc.MAVLink_global_position_int_message, self._boot_ms(), 0, 0, 0, 0, 0, 0,
                                                             0, 0)
         lat, lon, alt = self._geodetic()[i]
         p = self.state.pos_enu_m[i]
@@ -1289,7 +1297,7 @@ class Emulator:
             alt += nz[2]
             rel += nz[2]
         hdg = int((math.degrees(self.yaw_rad[i]) % 360) * 100)
-        return mavc.MAVLink_global_position_int_message(
+        return _m(mavc.MAVLink_global_position_int_message,
             self._boot_ms(), int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(rel * 1000),
             int(v[1] * 100), int(v[0] * 100), int(-v[2] * 100), hdg,
         )
@@ -1298,7 +1306,7 @@ class Emulator:
         if not self.ekf_ok[i] and not self.px4:
             return None  # ArduPilot: no local position before the EKF has an origin and GPS
         pos, vel = self._local_ned(i)
-        return mavc.MAVLink_local_position_ned_message(self._boot_ms(), *pos, *vel)
+        return _m(mavc.MAVLink_local_position_ned_message, self._boot_ms(), *pos, *vel)
 
     def _attitude(self, i: int) -> tuple[float, float, float]:
         a = self.acc_enu[i]
@@ -1312,7 +1320,7 @@ class Emulator:
     def _msg_attitude(self, i: int) -> Any:
         roll, pitch, yaw = self._attitude(i)
         yaw_w = yaw if yaw <= math.pi else yaw - 2 * math.pi
-        return mavc.MAVLink_attitude_message(self._boot_ms(), roll, pitch, yaw_w, 0.0, 0.0, 0.0)
+        return _m(mavc.MAVLink_attitude_message, self._boot_ms(), roll, pitch, yaw_w, 0.0, 0.0, 0.0)
 
     def _msg_attitude_q(self, i: int) -> Any:
         roll, pitch, yaw = self._attitude(i)
@@ -1321,7 +1329,7 @@ class Emulator:
         cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
         q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
              cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
-        return mavc.MAVLink_attitude_quaternion_message(self._boot_ms(), *q, 0.0, 0.0, 0.0)
+        return _m(mavc.MAVLink_attitude_quaternion_message, self._boot_ms(), *q, 0.0, 0.0, 0.0)
 
     def _home_geo(self, i: int) -> tuple[float, float, float]:
         h = self.home_enu_m[i]
@@ -1334,7 +1342,7 @@ class Emulator:
             return None
         lat, lon, alt = self._home_geo(i)
         d = self.home_enu_m[i] - self.start_enu_m[i]
-        return mavc.MAVLink_home_position_message(
+        return _m(mavc.MAVLink_home_position_message,
             int(lat * 1e7), int(lon * 1e7), int(alt * 1000), float(d[1]), float(d[0]), float(-d[2]),
             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.t * 1e6),
         )
@@ -1343,7 +1351,7 @@ class Emulator:
         if not self.gps_ok[i] and not self.px4:
             return None
         lat, lon, alt = self.origin_geo[i]
-        return mavc.MAVLink_gps_global_origin_message(
+        return _m(mavc.MAVLink_gps_global_origin_message,
             int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(self.t * 1e6)
         )
 
@@ -1358,7 +1366,7 @@ class Emulator:
         p = self.state.pos_enu_m[i]
         rel = float(p[2] - self.home_enu_m[i, 2])
         local = float(p[2] - self.start_enu_m[i, 2])
-        return mavc.MAVLink_altitude_message(
+        return _m(mavc.MAVLink_altitude_message,
             int(self.t * 1e6), float(alt), float(alt), local, rel, float("nan"), float(p[2])
         )
 
@@ -1368,17 +1376,17 @@ class Emulator:
         gs = math.hypot(v[0], v[1])
         hdg = int(math.degrees(self.yaw_rad[i]) % 360)
         thr = 50 if self.armed[i] and not self.ground[i] else 0
-        return mavc.MAVLink_vfr_hud_message(gs, gs, hdg, thr, float(alt), float(v[2]))
+        return _m(mavc.MAVLink_vfr_hud_message, gs, gs, hdg, thr, float(alt), float(v[2]))
 
     def _msg_timesync(self, i: int) -> Any:
-        return mavc.MAVLink_timesync_message(0, int(self.t * 1e9))
+        return _m(mavc.MAVLink_timesync_message, 0, int(self.t * 1e9))
 
     def _msg_system_time(self, i: int) -> Any:
-        return mavc.MAVLink_system_time_message(int(time.time() * 1e6), self._boot_ms())
+        return _m(mavc.MAVLink_system_time_message, int(time.time() * 1e6), self._boot_ms())
 
     def _msg_autopilot_version(self, i: int) -> Any:
         uid = int(self.sysid[i]) + (int(self.network[i]) << 16) + 0x5A17_0000_0000
-        return mavc.MAVLink_autopilot_version_message(
+        return _m(mavc.MAVLink_autopilot_version_message,
             self.flavor.capabilities, self.flavor.flight_sw_version, 0, 0, 0,
             [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011, uid, [0] * 18,
         )
@@ -1563,7 +1571,7 @@ class Emulator:
 
     def _h_timesync(self, i: int, m: Any) -> None:
         if m.tc1 == 0:
-            self._send(i, mavc.MAVLink_timesync_message(int(self.t * 1e9), m.ts1))
+            self._send(i, _m(mavc.MAVLink_timesync_message, int(self.t * 1e9), m.ts1))
 
     def _h_setpoint_local(self, i: int, m: Any) -> None:
         frame = int(m.coordinate_frame)
@@ -1683,7 +1691,7 @@ class Emulator:
             wire = struct.unpack("<f", struct.pack("<i", int(v)))[0]
         else:
             wire = float(v)
-        return mavc.MAVLink_param_value_message(name.encode(), wire, ptype, count, index)
+        return _m(mavc.MAVLink_param_value_message, name.encode(), wire, ptype, count, index)
 
     def _h_request_data_stream(self, i: int, m: Any) -> None:
         if self.px4:

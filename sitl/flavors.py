@@ -172,6 +172,11 @@ class Flavor:
         """HEARTBEAT ``system_status`` per vehicle (MAV_STATE)."""
         raise NotImplementedError
 
+    def system_status_one(self, armed: bool, ready: bool, failsafe: bool, airborne: bool) -> int:
+        """:meth:`system_status` of one vehicle (scalar fast path)."""
+        return int(self.system_status(np.array([armed]), np.array([ready]),
+                                      np.array([failsafe]), np.array([airborne]))[0])
+
 
 def _bits(type_mask: int, first: int) -> np.ndarray:
     return np.array([not (type_mask >> (first + k)) & 1 for k in range(3)], dtype=bool)
@@ -327,6 +332,11 @@ class PX4Flavor(Flavor):
         armed_st = np.where(failsafe, mavc.MAV_STATE_CRITICAL, mavc.MAV_STATE_ACTIVE)
         return np.where(armed, armed_st, disarmed).astype(np.int64)
 
+    def system_status_one(self, armed: bool, ready: bool, failsafe: bool, airborne: bool) -> int:
+        if armed:
+            return int(mavc.MAV_STATE_CRITICAL if failsafe else mavc.MAV_STATE_ACTIVE)
+        return int(mavc.MAV_STATE_STANDBY if ready else mavc.MAV_STATE_UNINIT)
+
 
 class ArduPilotFlavor(Flavor):
     """ArduCopter 4.7-dev (SITL as measured)."""
@@ -463,6 +473,11 @@ class ArduPilotFlavor(Flavor):
         """ArduCopter: STANDBY on the ground (armed or not), ACTIVE flying, CRITICAL failsafe."""
         st = np.where(armed & airborne, mavc.MAV_STATE_ACTIVE, mavc.MAV_STATE_STANDBY)
         return np.where(failsafe & armed, mavc.MAV_STATE_CRITICAL, st).astype(np.int64)
+
+    def system_status_one(self, armed: bool, ready: bool, failsafe: bool, airborne: bool) -> int:
+        if failsafe and armed:
+            return int(mavc.MAV_STATE_CRITICAL)
+        return int(mavc.MAV_STATE_ACTIVE if armed and airborne else mavc.MAV_STATE_STANDBY)
 
 
 FLAVORS: dict[str, type[Flavor]] = {"px4": PX4Flavor, "ardupilot": ArduPilotFlavor}

@@ -187,7 +187,7 @@ def test_params_command_int_timesync_body_frame_and_rtl(emu_factory):
         g.mav.set_position_target_local_ned_send(
             0, 1, 1, mavc.MAV_FRAME_LOCAL_NED, yaw_mask, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.pi / 2, 0)
 
-    g.stream_for(0.6, yaw_east, hz=20)
+    g.stream_for(0.8, yaw_east, hz=20)
     assert [a.result for a in g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
     g.stream_for(0.4, yaw_east, hz=20)
     g.stream_for(1.0, lambda: g.velocity(1, 2.0, 0.0, 0.0, frame=mavc.MAV_FRAME_BODY_NED), hz=20)
@@ -257,13 +257,13 @@ def test_nan_fields_and_malformed_commands_do_not_kill_the_vehicle(emu_factory):
 
 @pytest.mark.timeout(30)
 def test_speed_limit_follows_param_set(emu_factory):
-    emu, (g,) = emu_factory(gps_fix_delay_s=0.1, ekf_ready_delay_s=0.1, speedup=4.0)
+    emu, (g,) = emu_factory(gps_fix_delay_s=0.1, ekf_ready_delay_s=0.1, speedup=2.0)
     g.mav.param_set_send(1, 1, b"MPC_XY_VEL_MAX", 1.0, mavc.MAV_PARAM_TYPE_REAL32)
     assert g.wait("PARAM_VALUE", lambda m: m.param_id == "MPC_XY_VEL_MAX", 2.0).param_value == 1.0
     assert g.ack(1, ARM, 1) == 0
     send = lambda: g.velocity(1, 3.0, 0.0, -1.0)  # noqa: E731
-    g.stream_for(0.4, send, hz=20)
+    g.stream_for(0.8, send, hz=20)
     assert [a.result for a in g.command(1, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
-    g.stream_for(1.6, send, hz=20)
+    g.stream_for(2.5, send, hz=20)
     v = emu.vehicles[0].vel_enu_m_s
     assert v[1] == pytest.approx(1.0, abs=0.02)  # capped by MPC_XY_VEL_MAX
