@@ -206,7 +206,9 @@ TOKENS = [
     "~", "null", "true", "1", "-1", "1e3", ".inf", ".nan", "0x1F", "2020-13-45", "1:20",
     "version: 1\n", "drones: 3\n", "duration_s: 10\n", "formations:\n", "t: 0", "offsets: ",
     "[[0, 0], [1, 0], [0, 1]]", "graph: {kind: ring}\n", "\t", "\r\n", "\\", "%YAML 1.1\n",
-    "%TAG ! tag:x,2000:\n", "\x85", "\ufeff",
+    "%TAG ! tag:x,2000:\n", "\x85", "\ufeff", "!!null ", "!!bool ", "!!omap ", "!!pairs ",
+    "!!timestamp 2020-01-01T", "!!binary =", "!!str", "0b", "0o7", "-0x", "1_0", "+.5e", "1:",
+    "2001-12-14t21:59:43.10-05:00", "&", "*", "!", "!<tag:yaml.org,2002:int>", "!!merge ",
 ]  # fmt: skip
 
 
