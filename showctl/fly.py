@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import gc
 import json
 import math
 import signal
@@ -313,6 +314,7 @@ class Flight:
         self.max_position_age_s = 0.0
         self.geofence_land_all = False
         fleet.on_text = self._on_text
+        fleet.on_refusal = self._on_refusal
 
     # --- helpers ----------------------------------------------------------------------------
     def _on_text(self, v: Vehicle, st: StatusText) -> None:
@@ -322,6 +324,14 @@ class Flight:
         self.texts_seen.add(key)
         if st.severity <= 4 or st.text.startswith(("PreArm", "Arm", "Failsafe")):
             self._say(f"{_words(v)}: {st.text}")
+
+    def _on_refusal(self, v: Vehicle, command: int, result: int) -> None:
+        """A COMMAND_ACK refusal, in words, once per (vehicle, command, result)."""
+        key = (v.key, f"ack {command} {result}")
+        if key in self.texts_seen or command == 511:  # interval refusals are handled quietly
+            return
+        self.texts_seen.add(key)
+        self._say(f"{_words(v)}: {msgs.command_name(command)} {msgs.result_text(result)}")
 
     def _say(self, text: str) -> None:
         self.events.append(text)
@@ -824,7 +834,22 @@ class Flight:
 
     # --- 7. the show ----------------------------------------------------------------------------
     def run_show(self, controller: Any) -> None:
-        """The show clock: controller, setpoints, LEDs, stale/lost handling, geofence."""
+        """The show clock: controller, setpoints, LEDs, stale/lost handling, geofence.
+
+        The cyclic garbage collector is paused during the show (collected just before): the
+        loop allocates no reference cycles, and a full collection in the middle of a tick would
+        be a latency spike for every vehicle.
+        """
+        gc.collect()
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            self._run_show(controller)
+        finally:
+            if was_enabled:
+                gc.enable()
+
+    def _run_show(self, controller: Any) -> None:
         fleet, cfg, show = self.fleet, self.cfg, self.show
         assert self.origin is not None
         self.backend = FleetBackend(

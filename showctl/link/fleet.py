@@ -160,6 +160,8 @@ class Fleet:
         self._last_hb_sent = -np.inf
         self.on_text: Callable[[Vehicle, StatusText], None] | None = None
         """Called for every STATUSTEXT (fly prints PreArm/Arm reasons)."""
+        self.on_refusal: Callable[[Vehicle, int, int], None] | None = None
+        """Called for every COMMAND_ACK that is not ACCEPTED / IN_PROGRESS (command, result)."""
 
     # --- receiving --------------------------------------------------------------------------
     def poll(self, timeout_s: float = 0.0) -> int:
@@ -251,6 +253,11 @@ class Fleet:
                 )
         elif msgid == mav.MAVLINK_MSG_ID_COMMAND_ACK:
             v.acks[msg.command] = (msg.result, now)
+            if self.on_refusal is not None and msg.result not in (
+                mav.MAV_RESULT_ACCEPTED,
+                mav.MAV_RESULT_IN_PROGRESS,
+            ):
+                self.on_refusal(v, int(msg.command), int(msg.result))
         elif msgid == mav.MAVLINK_MSG_ID_STATUSTEXT:
             text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
             st = StatusText(now, msg.severity, text.rstrip("\x00"))

@@ -277,7 +277,10 @@ class MavsdkFleet(Fleet):
         cmd = int(msg.command)
 
         def ack(result: Any, _ud: Any = None, cmd: int = cmd) -> None:
-            v.acks[cmd] = (_ack_of(result), self.clock())
+            code = _ack_of(result)
+            v.acks[cmd] = (code, self.clock())
+            if code != mav.MAV_RESULT_ACCEPTED and self.on_refusal is not None:
+                self.on_refusal(v, cmd, code)
 
         if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 >= 0.5:

@@ -101,7 +101,10 @@ def fly_sitl(
     # our sockets first: the emulator's ephemeral ports could land in the chosen free block
     clock = None
     if cfg.tcp_base_port is None:
-        udp = [f"127.0.0.1:{cfg.base_port}-{cfg.base_port + cfg.n_vehicles - 1}"]
+        if cfg.shared_port is not None:  # one shared port per network, vehicles told by sysid
+            udp = [f"127.0.0.1:{cfg.shared_port + k}" for k in range(cfg.networks)]
+        else:
+            udp = [f"127.0.0.1:{cfg.base_port}-{cfg.base_port + cfg.n_vehicles - 1}"]
         fleet = _open(backend, udp, [], signing_key_fly, fleet_flavor, log_dir, cfg, None)
     emulator = Emulator(cfg)
     if cfg.speedup != 1.0:  # fly runs on the emulator's clock (sim seconds), honestly

@@ -59,6 +59,23 @@ def test_triangle_ardupilot_with_signing_both_sides():
 
 
 @pytest.mark.timeout(120)
+def test_two_shared_networks_route_by_sysid():
+    """Two HOST:PORT networks, each with sysids 1..3: vehicles are (network, sysid)."""
+    from sitl import free_udp_ports
+
+    run = fly_sitl(
+        DATA / "six_two_networks.yaml",
+        flavor="px4",
+        speedup=3.0,
+        shared_port=free_udp_ports(2)[0],
+        networks=2,
+    )
+    _assert_completed(run, DATA / "six_two_networks.yaml", 1.5)
+    keys = {(v["network"], v["sysid"]) for v in run.report["vehicles"]}
+    assert keys == {(0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3)}
+
+
+@pytest.mark.timeout(120)
 def test_triangle_px4_with_the_mavsdk_backend():
     """The same fly sequence with MAVSDK 4 in-process owning the links (PX4 only)."""
     run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", backend="mavsdk", speedup=2.0)
