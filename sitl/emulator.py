@@ -761,7 +761,12 @@ class Emulator:
         ekf_now = fix_now & (t >= max(c.ekf_ready_delay_s, c.gps_fix_delay_s))
         newly_ekf = ekf_now & ~self.ekf_ok
         self.ekf_ok = ekf_now
-        if not self.px4:
+        if self.px4:
+            for i in np.nonzero(newly_fixed)[0]:
+                msg = self._msg_origin(int(i))  # PX4 announces its EKF origin once (as traced)
+                if msg is not None:
+                    self._send(int(i), msg)
+        else:
             for i in np.nonzero(newly_fixed)[0]:
                 self._text(int(i), mavc.MAV_SEVERITY_INFO, "EKF3 IMU0 origin set")
                 self._send_home(int(i))
