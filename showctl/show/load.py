@@ -207,10 +207,12 @@ def load_show(path: str | os.PathLike[str]) -> Show:
 
 def _yaml_message(fname: str, exc: yaml.MarkedYAMLError) -> str:
     """One line for a PyYAML error: line of the problem, the problem and its context."""
-    mark = exc.problem_mark or exc.context_mark
-    line = mark.line + 1 if mark is not None else 1
     problem = (exc.problem or "").strip()
     context = (exc.context or "").strip()
+    mark = exc.problem_mark or exc.context_mark
+    if exc.context_mark is not None and ("end of stream" in problem or "<stream end>" in problem):
+        mark = exc.context_mark  # the file ended inside a quote or bracket: show where it opened
+    line = mark.line + 1 if mark is not None else 1
     text = problem or context or "invalid YAML"
     if problem and context:
         cm = exc.context_mark
@@ -221,7 +223,21 @@ def _yaml_message(fname: str, exc: yaml.MarkedYAMLError) -> str:
         if "constructor for the tag" in problem:
             text += ": expected plain YAML (no application tags)"
         return f"{fname}:{line}: YAML error: {text}"
+    hint = next((h for k, h in _YAML_HINTS if k in f"{problem} {context}"), None)
+    if hint is not None and "expected" not in problem.replace("unexpected", ""):
+        text += f": {hint}"
     return f"{fname}:{line}: YAML syntax error: {text}"
+
+
+# what a PyYAML syntax problem usually means, when its own words do not say what was expected
+_YAML_HINTS = (
+    ("mapping values are not allowed", "expected aligned indentation, or quotes around a ': '"),
+    ("found character '\\t'", "expected spaces for indentation (YAML forbids tabs)"),
+    ("found undefined alias", "expected an anchor &name before its alias *name"),
+    ("found duplicate anchor", "expected each &name once"),
+    ("found unexpected end of stream", "expected a closing quote or bracket"),
+    ("found unknown escape character", 'expected a known escape (\\n, \\t, \\\\, \\", ...)'),
+)
 
 
 def load_show_dict(mapping: Any, path: str = "<dict>") -> Show:

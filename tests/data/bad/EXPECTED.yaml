@@ -79,11 +79,15 @@ unknown_keyframe_key.yaml:
 unknown_key_far.yaml:
   - {line: 19, path: colour_scheme, message: "unknown key 'colour_scheme' (expected one of: version, name, drones"}
 yaml_syntax.yaml:
-  - {line: 11, path: null, message: "YAML syntax error: mapping values are not allowed here"}
+  - {line: 11, path: null, message: "YAML syntax error: mapping values are not allowed here: expected aligned indentation"}
 yaml_tab.yaml:
-  - {line: 11, path: null, message: "YAML syntax error: found character '\\t'"}
+  - {line: 11, path: null, message: "expected spaces for indentation (YAML forbids tabs)"}
 yaml_unclosed_flow.yaml:
   - {line: 6, path: null, message: "expected ',' or ']', but got '<scalar>' (while parsing a flow sequence started on line 5)"}
+yaml_undefined_alias.yaml:
+  - {line: 5, path: null, message: "found undefined alias 'rows': expected an anchor &name before its alias *name"}
+yaml_unterminated_quote.yaml:
+  - {line: 3, path: null, message: "found unexpected end of stream (while scanning a quoted scalar): expected a closing quote"}
 multi_document.yaml:
   - {line: 19, path: null, message: "expected a single document"}
 empty.yaml:
