@@ -146,3 +146,39 @@ def test_latency_delays_both_ways(emu_factory):
         rtts.append(time.monotonic() - t0)
     assert min(rtts) >= 0.2  # 100 ms up + 100 ms down
     assert max(rtts) < 0.6
+
+
+def test_integrator_respects_limits_and_ground_property():
+    hyp = pytest.importorskip("hypothesis")
+    st = pytest.importorskip("hypothesis.strategies")
+
+    vec = st.tuples(*[st.floats(-50, 50, allow_nan=False)] * 3)
+
+    @hyp.settings(max_examples=60, deadline=None)
+    @hyp.given(p0=st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(0, 20)),
+               v_cmd=vec, a_cmd=vec, mask=st.integers(0, 511))
+    def check(p0, v_cmd, a_cmd, mask):
+        params = VehicleParams(max_speed_xy_m_s=8.0, max_speed_up_m_s=3.0,
+                               max_speed_down_m_s=1.5, max_accel_xy_m_s2=4.0,
+                               max_accel_z_m_s2=3.0)
+        s = VehicleState.at_rest(np.array([p0], dtype=float))
+        cmd = Command.hold(1)
+        cmd.active[:] = True
+        bits = np.array([(mask >> k) & 1 for k in range(9)], dtype=bool)
+        cmd.use_pos[0], cmd.use_vel[0], cmd.use_acc[0] = bits[0:3], bits[3:6], bits[6:9]
+        cmd.pos_enu_m[0] = v_cmd
+        cmd.vel_enu_m_s[0] = v_cmd
+        cmd.acc_enu_m_s2[0] = a_cmd
+        prev = s
+        for _ in range(200):
+            s = step(s, cmd, 0.01, params)
+            v = s.vel_enu_m_s[0]
+            assert np.hypot(v[0], v[1]) <= 8.0 + 1e-9
+            assert -1.5 - 1e-9 <= v[2] <= 3.0 + 1e-9
+            assert s.pos_enu_m[0, 2] >= 0.0
+            if s.pos_enu_m[0, 2] > 0.0:  # airborne (ground contact stops sideways motion)
+                dv = v - prev.vel_enu_m_s[0]
+                assert np.hypot(dv[0], dv[1]) <= 4.0 * 0.01 + 1e-9
+            prev = s
+
+    check()
