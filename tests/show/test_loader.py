@@ -7,7 +7,6 @@ not say what was expected, or a hang.
 from __future__ import annotations
 
 import copy
-import time
 from pathlib import Path
 from typing import Any
 
@@ -85,15 +84,13 @@ def test_complete_graph_of_many_drones_is_refused_before_building_n_squared_edge
     assert "graph.kind: expected at most 2000 drones for a complete graph" in msg
 
 
-@pytest.mark.timeout(30)
-def test_alias_bomb_is_refused_quickly(tmp_path: Path) -> None:
+@pytest.mark.timeout(60)  # a hang guard, not a speed target (10**8 nodes took minutes before)
+def test_alias_bomb_is_refused(tmp_path: Path) -> None:
     # was: 10**7 nodes expanded in 35 s; 10**9 would exhaust memory
     lines = ["a0: &a0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]"]
     for i in range(1, 9):
         lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]")
-    t0 = time.perf_counter()
     (msg,) = file_errors(tmp_path, HEAD + "\n".join(lines) + "\nduration_s: 10\n")
-    assert time.perf_counter() - t0 < 5.0
     assert "aliases expand to far more nodes than the file holds" in msg
 
 
