@@ -81,8 +81,8 @@ def fly_sitl(
     """Start the emulator for ``show_file``, fly it, stop, return report/error + truth.
 
     ``during(emulator, flight)`` runs in a thread once the flight starts (fault injection).
-    ``settle_s``: after fly returns, wait up to this long (wall s) for every vehicle to disarm
-    before the final snapshot (a silenced vehicle lands on its own failsafe).
+    ``settle_s``: after fly returns, wait up to this long (wall s) for every vehicle to be on
+    the ground before the final snapshot (a silenced vehicle lands on its own failsafe).
     """
     from sitl import Emulator
 
@@ -128,8 +128,8 @@ def fly_sitl(
             fleet.close()
             if th is not None:
                 th.join(30)
-        if settle_s > 0:  # let vehicles fly had to give up on finish on their own failsafes
-            emulator.wait_until(lambda: not emulator.snapshot()["armed"].any(), settle_s)
+        if settle_s > 0:  # vehicles fly lost land on their own failsafes
+            emulator.wait_until(lambda: bool(emulator.snapshot()["landed"].all()), settle_s)
         final = emulator.snapshot()
         truth = emulator.truth()
     return FlyRun(report, error, truth, events, final)
