@@ -970,7 +970,10 @@ class Flight:
             self.phase, (CLIMB, READY, SHOW, LANDING, TAKEOFF, ARMING, PENDING)
         )
         # hold: fresh zero-velocity setpoints to everyone we were streaming to
-        while fleet.clock() < t_hold_end and self.abort.level <= max(level0, 1):
+        while fleet.clock() < t_hold_end:
+            if self.abort.level > max(level0, 1):
+                self._say("second Ctrl-C: landing now")
+                break
             fleet.poll(0.0)
             hb.enabled = streamable & (self.phase != LANDING)
             hb.hold()

@@ -23,8 +23,9 @@ def _reader(stream, lines: list[str]) -> None:
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
-def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor):
+@pytest.mark.parametrize(("flavor", "presses"), [("px4", 1), ("ardupilot", 2)])
+def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor, presses):
+    """One Ctrl-C: all hold, then land. Two: land at once. Either way all land and disarm."""
     from sitl import Emulator
 
     show_file = DATA / "triangle_short.yaml"
@@ -60,6 +61,9 @@ def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor):
             time.sleep(3.0)
             assert emu.snapshot()["armed"].all()
             proc.send_signal(signal.SIGINT)
+            if presses == 2:
+                time.sleep(0.02)
+                proc.send_signal(signal.SIGINT)
             rc = proc.wait(timeout=60)
             snap = emu.snapshot()
             truth = emu.truth()
@@ -70,7 +74,8 @@ def test_sigint_mid_show_lands_and_disarms_all(tmp_path, flavor):
     th.join(5)
     text = "\n".join(lines)
     assert rc == 130, text
-    assert "hold" in text and "all vehicles disarmed" in text, text
+    assert "all vehicles disarmed" in text, text
+    assert ("landing now" if presses == 2 else "hold, then land") in text, text
     assert not np.any(snap["armed"]) and np.all(snap["landed"]), snap
     assert min_true_distance(truth) >= 1.0
     modes = set(np.asarray(truth["mode"]).ravel().tolist())
