@@ -5,6 +5,7 @@ from __future__ import annotations
 import socket
 import struct
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ from showctl.link.connection import (
 )
 from showctl.link.fleet import Fleet, FleetBackend
 
-TRACES = "/work/shared/traces"
+TRACES = str(Path(__file__).resolve().parents[1] / "data" / "traces")  # copies of shared/traces
 
 
 def _free_udp_port() -> int:

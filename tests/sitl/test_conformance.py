@@ -18,7 +18,7 @@ from sitl_gcs import Gcs
 
 from sitl import Emulator, EmulatorConfig, free_tcp_ports, free_udp_ports
 
-TRACES = Path("/work/shared/traces")
+TRACES = Path(__file__).resolve().parents[1] / "data" / "traces"  # copies of shared/traces
 PX4_TRACE = TRACES / "px4-1.16-sih-offboard.tlog"
 AP_TRACE = TRACES / "arducopter-4.7-sitl-guided.tlog"
 SPEEDUP = 6.0  # ArduPilot: few streams
