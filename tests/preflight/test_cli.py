@@ -108,3 +108,34 @@ def test_live_option_against_the_emulator(tmp_path: Path) -> None:
     assert [(f["check"], f["drones"]) for f in data["findings"]] == [("battery_level", [2])]
     assert data["figures"]["vehicles_heard"] == 2
     assert "battery_level" in data["checks"] and "gps_fix" in data["checks"]
+
+
+@pytest.mark.timeout(60)
+def test_live_option_over_tcp_against_ardupilot_emulator(tmp_path: Path) -> None:
+    """``--tcp`` (ArduPilot SITL style, 5760 + 10 i): a vehicle off its slot is refused."""
+    from showctl.link.sitl_adapter import emulator_config
+    from showctl.show import load_show
+    from sitl import Emulator, free_tcp_ports
+
+    path = tmp_path / "two.yaml"
+    path.write_text(
+        "version: 1\ndrones: [{id: 1, sysid: 1}, {id: 2, sysid: 2}]\naltitude_m: 10\n"
+        "origin: {lat: 47.397742, lon: 8.545594, alt_m: 488.0}\n"
+        "formations: [{t: 0, offsets: [[0, 0, 0], [6, 0, 0]]}]\nduration_s: 10\n"
+    )
+    show = load_show(path)
+    tcp0 = free_tcp_ports(2)[0]
+    start = show.initial_enu_m.copy()
+    start[1, 0] += 5.0  # drone 2's vehicle stands 5 m east of its slot (tolerance 2 m)
+    cfg = emulator_config(show, flavor="ardupilot", gps_fix_delay_s=0.2, ekf_ready_delay_s=0.2,
+                          tcp_base_port=tcp0, start_enu_m=start)
+    out = tmp_path / "pf.json"
+    with Emulator(cfg) as emu:
+        ports = emu.tcp_ports
+        spec = ",".join(f"127.0.0.1:{p}" for p in ports)
+        r = CliRunner().invoke(app, ["preflight", str(path), "--no-sim", "--tcp", spec,
+                                     "--timeout", "5", "--json", str(out)])
+    assert r.exit_code == 1, r.output
+    data = json.loads(out.read_text())
+    assert [(f["check"], f["drones"]) for f in data["findings"]] == [("slot", [2])]
+    assert data["figures"]["vehicles_heard"] == 2
