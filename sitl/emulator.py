@@ -24,7 +24,7 @@ import struct
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -458,6 +458,14 @@ class Emulator:
     def fail_battery(self, i: int, at_s: float | None = None) -> None:
         """Vehicle ``i``'s battery goes critical at sim time ``at_s`` (now when None)."""
         self.faults.battery_at_s[i] = self.t if at_s is None else float(at_s)
+
+    def set_wind(self, wind_enu_m_s: Any, gust_m_s: float | None = None) -> None:
+        """Change the steady wind (ENU, m/s) and optionally the gust std (m/s) from now on."""
+        f = self.faults
+        f.wind = np.asarray(wind_enu_m_s, dtype=float).reshape(3)
+        if gust_m_s is not None:
+            f.cfg = replace(f.cfg, gust_m_s=float(gust_m_s))
+        f.has_wind = bool(np.any(f.wind != 0.0) or f.cfg.gust_m_s > 0.0)
 
     def truth(self) -> dict[str, Any]:
         """Truth history sampled at ``truth_hz`` (format in :mod:`sitl.truth`); see

@@ -206,10 +206,9 @@ def test_no_gps_fix_refused_with_reason():
 def test_geofence_breach_lands_the_vehicle():
     def blow_east(emu, flight):
         emu.wait_until(lambda: flight.backend is not None, 60)
-        emu.faults.wind = np.array([25.0, 0.0, 0.0])  # overpowers the vehicles' 5 m/s^2
-        emu.faults.has_wind = True
+        emu.set_wind([25.0, 0.0, 0.0])  # overpowers the vehicles' 5 m/s^2
         emu.wait_until(lambda: any("geofence" in e for e in flight.events), 30)
-        emu.faults.wind = np.zeros(3)
+        emu.set_wind([0.0, 0.0, 0.0])
 
     run = fly_sitl(DATA / "triangle_fence.yaml", flavor="ardupilot", speedup=3.0, during=blow_east)
     assert any("geofence breach" in e and "landing it" in e for e in run.events), run.events
