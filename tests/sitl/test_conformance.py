@@ -92,6 +92,17 @@ def modes(msgs: list[tuple[float, Any]]) -> list[tuple[int, bool]]:
     return out
 
 
+def mode_times(msgs: list[tuple[float, Any]]) -> list[tuple[float, tuple[int, bool]]]:
+    """(time, (custom_mode, armed)) of every HEARTBEAT mode change."""
+    out: list[tuple[float, tuple[int, bool]]] = []
+    for t, m in msgs:
+        if m.get_type() == "HEARTBEAT":
+            key = (int(m.custom_mode), bool(m.base_mode & 128))
+            if not out or out[-1][1] != key:
+                out.append((t, key))
+    return out
+
+
 def rates(msgs: list[tuple[float, Any]], t0: float, t1: float) -> dict[str, float]:
     c = Counter(m.get_type() for t, m in msgs if t0 <= t < t1)
     return {k: v / (t1 - t0) for k, v in c.items()}
@@ -118,7 +129,10 @@ def test_px4_trace_conformance():
     g = Gcs(port)
     try:
         emu.start()
-        got = replay(emu, g, trace, trace.duration_s)
+        # 3 s past the trace's end: the real vehicle disarmed 2 s before its recording stopped,
+        # the emulator about 2 s later than the real one (checked below), so a loaded machine
+        # cannot cut the last mode change off.
+        got = replay(emu, g, trace, trace.duration_s + 3.0)
     finally:
         g.close()
         emu.stop()
@@ -127,6 +141,11 @@ def test_px4_trace_conformance():
     # the same mode sequence by HEARTBEAT: LOITER, armed LOITER, OFFBOARD, POSCTL (failsafe),
     # LAND, then disarmed (back in the user's intended OFFBOARD)
     assert modes(got) == modes(trace.vehicle)
+    # and at about the same times (the emulator's land detector is a little slower)
+    for (t_real, k_real), (t_emu, k_emu) in zip(mode_times(trace.vehicle), mode_times(got),
+                                                strict=True):
+        assert k_real == k_emu
+        assert abs(t_emu - t_real) < 2.5, (k_real, t_real, t_emu)
     # unasked streams: what the emulator sends is a subset of what PX4 sends, at similar rates
     t0, t1 = 2.0, 6.0  # GPS fixed, before the first command
     real, emul = rates(trace.vehicle, t0, t1), rates(got, t0, t1)
