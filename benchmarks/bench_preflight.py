@@ -44,8 +44,13 @@ def grid_show(side: int, duration_s: float, spacing_m: float = 4.0) -> Any:
     t = 0.0
     k = 0
     while t <= duration_s - 1e-9:
-        keys.append({"t": t, "hold_s": min(20.0, 0.3 * 60.0),
-                     "offsets": shapes[k % len(shapes)].round(4).tolist()})
+        keys.append(
+            {
+                "t": t,
+                "hold_s": min(20.0, 0.3 * 60.0),
+                "offsets": shapes[k % len(shapes)].round(4).tolist(),
+            }
+        )
         t += 60.0
         k += 1
     n = len(base)
@@ -54,20 +59,31 @@ def grid_show(side: int, duration_s: float, spacing_m: float = 4.0) -> Any:
     gy = (np.arange(n) // cols - (cols - 1) / 2) * spacing_m
     slots = np.stack([gx, gy, np.zeros(n)], axis=1)  # a ground grid of start slots
     phase = (base[:, 0] - base[:, 0].min()) / (np.ptp(base[:, 0]) + 1e-9) * 360.0
-    return load_show_dict({
-        "version": 1,
-        "name": f"bench grid {n}",
-        "drones": n,
-        "initial": slots.round(4).tolist(),
-        "graph": {"kind": "knn", "k": 6},
-        "formations": keys,
-        "motions": [{"kind": "sinusoid", "amplitude_m": [0, 0, 1.0], "period_s": 12,
-                     "phase_deg": phase.round(3).tolist(), "t_start_s": 30.0,
-                     "t_end_s": duration_s - 30.0, "ramp_s": 10.0}],
-        "duration_s": duration_s,
-        "altitude_m": 0.0,
-        "safety": {"battery_flight_time_s": 2000},
-    }, path=f"<bench {n}>")
+    return load_show_dict(
+        {
+            "version": 1,
+            "name": f"bench grid {n}",
+            "drones": n,
+            "initial": slots.round(4).tolist(),
+            "graph": {"kind": "knn", "k": 6},
+            "formations": keys,
+            "motions": [
+                {
+                    "kind": "sinusoid",
+                    "amplitude_m": [0, 0, 1.0],
+                    "period_s": 12,
+                    "phase_deg": phase.round(3).tolist(),
+                    "t_start_s": 30.0,
+                    "t_end_s": duration_s - 30.0,
+                    "ramp_s": 10.0,
+                }
+            ],
+            "duration_s": duration_s,
+            "altitude_m": 0.0,
+            "safety": {"battery_flight_time_s": 2000},
+        },
+        path=f"<bench {n}>",
+    )
 
 
 def main() -> None:

@@ -85,14 +85,25 @@ def time_loop(show: Any, steps: int, dt: float, reps: int) -> dict[str, float]:
                 pairs_active += int(ctrl.last.in_range.sum())
         per_step.append((time.perf_counter() - t0) / steps)
         cpu_per_step.append((time.process_time() - c0) / steps)
-    return {"s_per_step": float(min(per_step)), "median_s_per_step": float(np.median(per_step)),
-            "cpu_s_per_step": float(min(cpu_per_step)),
-            "pairs_in_range_per_step": pairs_active / steps,
-            "pair_list_rebuilds_per_run": ctrl.pair_rebuilds}
+    return {
+        "s_per_step": float(min(per_step)),
+        "median_s_per_step": float(np.median(per_step)),
+        "cpu_s_per_step": float(min(cpu_per_step)),
+        "pairs_in_range_per_step": pairs_active / steps,
+        "pair_list_rebuilds_per_run": ctrl.pair_rebuilds,
+    }
 
 
-def dense_law_step(p: LawParams, lap_dense: np.ndarray, pos: np.ndarray, vel: np.ndarray,
-                   h: np.ndarray, hd: np.ndarray, hdd: np.ndarray, dt: float) -> np.ndarray:
+def dense_law_step(
+    p: LawParams,
+    lap_dense: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    h: np.ndarray,
+    hd: np.ndarray,
+    hdd: np.ndarray,
+    dt: float,
+) -> np.ndarray:
     """The same law with N x N arrays (baseline, no KD-tree, no sparse matrices)."""
     m = lap_dense + np.diag(p.pin)
     u = -(m @ (p.k1 * (pos - h) + p.k2 * (vel - hd))) + hdd
@@ -199,10 +210,12 @@ def main() -> None:
         "load_average_1_5_15_min": list(os.getloadavg()),
         "cpu_count": os.cpu_count(),
         "rows": rows,
-        "growth_exponent_loop_1000_5000": fit_exponent([r["n"] for r in big],
-                                                       [r["loop_s_per_step"] for r in big]),
+        "growth_exponent_loop_1000_5000": fit_exponent(
+            [r["n"] for r in big], [r["loop_s_per_step"] for r in big]
+        ),
         "growth_exponent_memory_1000_5000": fit_exponent(
-            [r["n"] for r in big], [r["peak_traced_memory_bytes"] for r in big]),
+            [r["n"] for r in big], [r["peak_traced_memory_bytes"] for r in big]
+        ),
         "target_loop_drone_steps_per_s_at_1000": 2e6,
         "target_growth_exponent_max": 1.2,
     }
@@ -210,7 +223,8 @@ def main() -> None:
     out["meets_speed_target_at_1000"] = r1000["loop_drone_steps_per_s"] >= 2e6
     out["meets_speed_target_at_1000_cpu_time"] = r1000["loop_cpu_drone_steps_per_s"] >= 2e6
     out["growth_exponent_simulate_1000_5000"] = fit_exponent(
-        [r["n"] for r in big], [r["n"] / r["simulate_drone_steps_per_s"] for r in big])
+        [r["n"] for r in big], [r["n"] / r["simulate_drone_steps_per_s"] for r in big]
+    )
     out["meets_growth_target"] = out["growth_exponent_loop_1000_5000"] <= 1.2
     out["ten_minute_1000_drone_show_at_50hz_s"] = 30000 * r1000["loop_s_per_step"]
     print(json.dumps(out, indent=2))
