@@ -13,6 +13,9 @@
   ``min_distance_m`` side by side would climb too close; a drone whose first show position is
   away from its slot (more than ``slot_tolerance_m``) has to move sideways at its takeoff height
   ``altitude_m + h_z(0)``, which must then be at least ``min_nav_altitude_m``.
+* ``landing``: with ``safety.landing: land`` every drone descends vertically at the end, all at
+  once, from its last show position ``h_i(duration_s)``: last positions closer than
+  ``min_distance_m`` side by side would descend too close (a show must end spread out).
 * ``battery``: climb + show + descent (at the vertical speed limit) within
   ``battery_flight_time_s``.
 * ``continuity``: an un-ramped sinusoid (``ramp_s: 0``) makes the reference jump in position or
@@ -228,16 +231,39 @@ def continuity_check(show: Show) -> list[Finding]:
     return out
 
 
+def landing_check(show: Show) -> list[Finding]:
+    """Findings of the ``landing`` check (last positions side by side, for vertical landing)."""
+    s = show.safety
+    if s.landing != "land" or show.n < 2:
+        return []
+    t_end = float(show.duration_s)
+    end = show.reference.h(t_end)
+    pr = cKDTree(end[:, :2]).query_pairs(s.min_distance_m - TOL, output_type="ndarray")
+    out: list[Finding] = []
+    for i, j in pr[:20]:
+        d = float(np.hypot(*(end[i, :2] - end[j, :2])))
+        out.append(
+            Finding(
+                "landing", (int(i) + 1, int(j) + 1), t_end, d, s.min_distance_m,
+                f"drones {i + 1} and {j + 1} end the show {d:.3g} m apart side by side "
+                f"(minimum {s.min_distance_m:g} m): their vertical landings come too close",
+                "m",
+            )
+        )
+    return out
+
+
 def plan_checks(show: Show) -> PreflightReport:
-    """Run the plan checks: graph, gains, avoidance, takeoff, battery, continuity."""
+    """Run the plan checks: graph, gains, avoidance, takeoff, landing, battery, continuity."""
     rep = PreflightReport(show=show.path)
-    rep.checks += ["graph", "gains", "avoidance", "takeoff", "battery", "continuity"]
+    rep.checks += ["graph", "gains", "avoidance", "takeoff", "landing", "battery", "continuity"]
     rep.findings += graph_check(show)
     gf, figs = gains_check(show)
     rep.findings += gf
     rep.figures.update(figs)
     rep.findings += avoidance_check(show)
     rep.findings += takeoff_check(show)
+    rep.findings += landing_check(show)
     rep.findings += battery_check(show)
     rep.findings += continuity_check(show)
     rep.figures["flight_time_s"] = flight_time_s(show)

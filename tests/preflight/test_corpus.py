@@ -29,6 +29,7 @@ EXPECTED: dict[str, tuple[str, tuple[int, ...], tuple[float | None, ...], float 
     "avoidance_room.yaml": ("avoidance_room", (1, 2), (0.0,), 4.0, 1e-6),
     "takeoff.yaml": ("takeoff", (1, 2), (0.0,), 2.0, 1e-6),
     "takeoff_low.yaml": ("takeoff", (2,), (0.0,), 2.0, 1e-6),
+    "landing.yaml": ("landing", (1, 2), (30.0,), 2.0, 1e-6),
     "gains.yaml": ("gains", (), (None,), None, 0.0),
 }
 
