@@ -254,7 +254,7 @@ class FlightMonitor:
         mv = pos - self._prev
         big_d = 2.0 * math.sqrt(float((np.square(mv) @ _ONES3).max()))
         thr = max(math.sqrt(float(d1sq.min())), self.rho_min_m) + big_d
-        sel = np.flatnonzero(d1sq < thr * thr)
+        sel = np.flatnonzero(d1sq <= thr * thr)  # <=: the minimum pair itself when nobody moves
         dist = closest_approach(np.take(r0, sel, axis=0), np.take(r1, sel, axis=0))
         return np.take(self._pairs[:, 0], sel), np.take(self._pairs[:, 1], sel), dist
 

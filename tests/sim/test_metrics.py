@@ -115,3 +115,24 @@ def test_diameter_bounds_bracket_the_diameter() -> None:
         x = np.stack([np.zeros(3), w])
         lo, hi = diameter_bounds(x)
         assert lo <= np.linalg.norm(w) + 1e-12 <= hi + 2e-12
+
+
+def test_step_min_distance_is_finite_while_nobody_moves() -> None:
+    # a held formation: every step's minimum is the (unchanging) closest pair, never inf
+    from showctl.show import load_show_dict
+    from showctl.sim import simulate
+
+    show = load_show_dict(
+        {
+            "version": 1,
+            "drones": 3,
+            "initial": [[0, 0, 0], [4, 0, 0], [0, 6, 0]],
+            "formations": [{"t": 0, "offsets": [[0, 0, 0], [4, 0, 0], [0, 6, 0]]}],
+            "duration_s": 2,
+        }
+    )
+    r = simulate(show, dt_s=0.02)
+    md = np.asarray(r.step_min_distance_m)
+    assert len(md) > 50
+    assert np.all(np.isfinite(md))
+    assert md == pytest.approx(np.full(len(md), 4.0), abs=1e-9)
