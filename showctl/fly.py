@@ -39,7 +39,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import gc
-import json
 import math
 import signal
 from collections.abc import Callable, Iterator, Sequence
@@ -59,6 +58,7 @@ from showctl.link import messages as msgs
 from showctl.link.autopilot import ARDUPILOT_DATA_STREAMS
 from showctl.link.connection import Network, parse_signing_key, parse_tcp_spec, parse_udp_spec
 from showctl.link.fleet import Fleet, FleetBackend, Key, StatusText, Vehicle
+from showctl.outputs import write_json
 from showctl.vehicle_status import VehicleStatus
 
 # Per-drone phases of the sequence.
@@ -293,6 +293,7 @@ class Flight:
         self.origin: GeoOrigin | None = show.origin
         self.phase = np.full(self.n, PENDING, dtype=int)
         self.lift = np.array([0.0, 0.0, float(show.altitude_m)])
+        self.anchored = bool(config.anchoring)  # set from the controller once it is built
         h0 = np.asarray(show.reference.h(0.0), dtype=float)
         self.start_m = np.asarray(show.initial_enu_m, dtype=float).copy()
         self.start_m[:, 2] = float(show.altitude_m) + h0[:, 2]
@@ -1112,6 +1113,7 @@ class Flight:
         rep["loop_work_p99_ms"] = float(np.nanpercentile(work, 99) * 1e3)
         rep["max_position_age_s"] = self.max_position_age_s
         rep["rate_hz"] = self.cfg.rate_hz
+        rep["anchored"] = self.anchored
         rep["messages_received"] = self.fleet.messages_received()
         rep["messages_lost"] = self.fleet.messages_lost()
         rep["messages_sent"] = int(sum(n.counters.sent for n in self.fleet.networks))
@@ -1122,7 +1124,7 @@ class Flight:
             pos, ref = data[:, :, 8:11], data[:, :, 14:17]
             fresh = data[:, :, 17] <= self.cfg.stale_s
             err = pos - ref
-            anchored = bool(np.any(np.asarray(self.show.controller.anchoring.pin_mask(self.n))))
+            anchored = self.anchored  # as flown (fly anchors by default, whatever the file says)
             if not anchored:  # consensus only: error relative to the formation's mean offset
                 err = err - np.nanmean(
                     np.where(fresh[..., None], err, np.nan), axis=1, keepdims=True
@@ -1251,6 +1253,7 @@ class Flight:
         from showctl.control import FormationController
 
         controller = FormationController.from_show(self.show, anchoring=cfg.anchoring, dt_s=self.dt)
+        self.anchored = bool(np.any(np.asarray(controller.params.pin) > 0))
         self.live_checks()
         if not cfg.yes:
             ask = cfg.confirm
@@ -1264,7 +1267,7 @@ class Flight:
         self.report.data = rep
         if self.cfg.json_out is not None:
             Path(self.cfg.json_out).parent.mkdir(parents=True, exist_ok=True)
-            Path(self.cfg.json_out).write_text(json.dumps(_jsonable(rep), indent=2))
+            write_json(self.cfg.json_out, rep)
 
 
 def _interval_builder(message_id: int, rate_hz: float) -> Callable[[Key, int], Any]:
@@ -1272,20 +1275,6 @@ def _interval_builder(message_id: int, rate_hz: float) -> Callable[[Key, int], A
         return msgs.set_message_interval(key[1], message_id, rate_hz, confirmation=confirmation)
 
     return build
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def _min_pair_distance(pos: np.ndarray, fresh: np.ndarray) -> float | None:

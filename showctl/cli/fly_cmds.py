@@ -83,6 +83,14 @@ def fly_cmd(
     discover_timeout: Annotated[
         float, typer.Option("--discover-timeout", help="Seconds to wait for the vehicles.")
     ] = 20.0,
+    anchoring: Annotated[
+        bool,
+        typer.Option(
+            "--anchoring/--no-anchoring",
+            help="Pin the formation to the show's absolute positions (default, whatever the show "
+            "file says); --no-anchoring flies consensus only, as the seed paper.",
+        ),
+    ] = True,
 ) -> None:
     """Fly SHOW: discover, check, arm, take off, run the show clock, land, report."""
     from showctl.fly import FlyConfig, fly, open_fleet
@@ -121,6 +129,7 @@ def fly_cmd(
     if sitl is None and not udp_specs and not tcp_specs:
         raise UsageError("no vehicles: give --udp SPEC, --tcp HOST:PORT[,...] or --sitl")
     config = FlyConfig(
+        anchoring=anchoring,
         rate_hz=rate,
         setpoint=setpoint,
         yes=yes,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from flyharness import DATA
 from typer.testing import CliRunner
@@ -61,3 +63,17 @@ def test_missing_vehicles_exit_1_with_reason(tmp_path):
     assert res.exit_code == 1, out
     assert "discovery timed out" in out and "nothing was armed" in out
     assert "refused" in (tmp_path / "r.json").read_text()
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("flag", ["--no-anchoring", "--anchoring"])
+def test_anchoring_flag_chooses_the_law_flown(tmp_path, flag):
+    # the show file says consensus only; fly anchors unless told --no-anchoring
+    out = tmp_path / "r.json"
+    res = CliRunner().invoke(app, ["fly", SHOW, "--sitl", "--yes", flag, "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    rep = json.loads(out.read_text())
+    assert rep["outcome"] == "completed"
+    assert rep["anchored"] is (flag == "--anchoring")
+    assert rep["collisions"] == 0
+    assert rep["final_formation_error_m"] < 0.5
