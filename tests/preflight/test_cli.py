@@ -79,6 +79,17 @@ def test_trials_report_the_worst_trial(tmp_path: Path) -> None:
     assert r2.exit_code == r.exit_code
 
 
+def _two_drone_show(tmp_path: Path) -> Path:
+    """Two drones with fixed sysids 6 m apart, anchored at the emulator's default home."""
+    path = tmp_path / "two.yaml"
+    path.write_text(
+        "version: 1\ndrones: [{id: 1, sysid: 1}, {id: 2, sysid: 2}]\naltitude_m: 10\n"
+        "origin: {lat: 47.397742, lon: 8.545594, alt_m: 488.0}\n"
+        "formations: [{t: 0, offsets: [[0, 0, 0], [6, 0, 0]]}]\nduration_s: 10\n"
+    )
+    return path
+
+
 @pytest.mark.timeout(60)
 def test_live_option_against_the_emulator(tmp_path: Path) -> None:
     """``--udp`` runs the live checks: a vehicle with a low battery is refused."""
@@ -87,12 +98,7 @@ def test_live_option_against_the_emulator(tmp_path: Path) -> None:
     from sitl import Emulator
     from sitl.faults import FaultConfig
 
-    path = tmp_path / "two.yaml"
-    path.write_text(
-        "version: 1\ndrones: [{id: 1, sysid: 1}, {id: 2, sysid: 2}]\naltitude_m: 10\n"
-        "origin: {lat: 47.397742, lon: 8.545594, alt_m: 488.0}\n"
-        "formations: [{t: 0, offsets: [[0, 0, 0], [6, 0, 0]]}]\nduration_s: 10\n"
-    )
+    path = _two_drone_show(tmp_path)
     show = load_show(path)
     cfg = emulator_config(show, flavor="px4", gps_fix_delay_s=0.2, ekf_ready_delay_s=0.2,
                           faults=FaultConfig(battery_failsafe_at_s={1: 0.0}))
@@ -117,12 +123,7 @@ def test_live_option_over_tcp_against_ardupilot_emulator(tmp_path: Path) -> None
     from showctl.show import load_show
     from sitl import Emulator, free_tcp_ports
 
-    path = tmp_path / "two.yaml"
-    path.write_text(
-        "version: 1\ndrones: [{id: 1, sysid: 1}, {id: 2, sysid: 2}]\naltitude_m: 10\n"
-        "origin: {lat: 47.397742, lon: 8.545594, alt_m: 488.0}\n"
-        "formations: [{t: 0, offsets: [[0, 0, 0], [6, 0, 0]]}]\nduration_s: 10\n"
-    )
+    path = _two_drone_show(tmp_path)
     show = load_show(path)
     tcp0 = free_tcp_ports(2)[0]
     start = show.initial_enu_m.copy()
