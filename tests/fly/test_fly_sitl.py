@@ -39,7 +39,10 @@ def _assert_completed(run, show_file, rho_min: float) -> None:
 def test_triangle_px4_real_time(tmp_path):
     run = fly_sitl(DATA / "triangle_short.yaml", flavor="px4", log_dir=tmp_path)
     _assert_completed(run, DATA / "triangle_short.yaml", 1.0)
-    assert run.report["loop_period_p99_ms"] < 60.0
+    # a functional bound, not a speed target (that is benchmarks/bench_fly.py's p99 < 60 ms):
+    # the stream must stay far above PX4's 2 Hz offboard minimum even on a loaded machine
+    assert run.report["loop_period_p99_ms"] < 250.0
+    assert run.report["loop_period_p50_ms"] == pytest.approx(50.0, abs=10.0)  # 20 Hz
     assert (tmp_path / "network0.tlog").stat().st_size > 10_000
     assert (tmp_path / "fly_log.csv").read_text().startswith("t_s,drone,cmd_vel_e_m_s")
 
