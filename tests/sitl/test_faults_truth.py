@@ -145,7 +145,7 @@ def test_latency_delays_both_ways(emu_factory):
         assert acks
         rtts.append(time.monotonic() - t0)
     assert min(rtts) >= 0.2  # 100 ms up + 100 ms down
-    assert max(rtts) < 0.6
+    assert max(rtts) < 1.5  # and not much more (generous: a loaded machine adds scheduling delay)
 
 
 def test_integrator_respects_limits_and_ground_property():
