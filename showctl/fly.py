@@ -1165,10 +1165,20 @@ class Flight:
                     anchored=anchored,
                 )
                 rep["metrics_drones"] = [int(i) + 1 for i in np.flatnonzero(ok)]
+                all_min = rep["min_inter_drone_distance_m"]
+                all_collisions = rep["collisions"]
                 for k2, v2 in dict(m).items():
                     if k2 in ("steps", "dt_s", "drones"):
                         continue
                     rep[k2] = v2
+                # the safety figures keep every vehicle that was fresh, a lost or geofenced one
+                # included: the contract's (finishers only, within-step) may only tighten them
+                if all_min is not None:
+                    sub = rep.get("min_inter_drone_distance_m")
+                    rep["min_inter_drone_distance_m"] = (
+                        all_min if sub is None else min(all_min, sub)
+                    )
+                rep["collisions"] = max(int(all_collisions), int(rep.get("collisions") or 0))
         return rep
 
     # --- the whole thing ------------------------------------------------------------------------
