@@ -58,7 +58,7 @@ from showctl.link import messages as msgs
 from showctl.link.autopilot import ARDUPILOT_DATA_STREAMS
 from showctl.link.connection import Network, parse_signing_key, parse_tcp_spec, parse_udp_spec
 from showctl.link.fleet import Fleet, FleetBackend, Key, StatusText, Vehicle
-from showctl.outputs import write_json
+from showctl.outputs import atomic_output, write_json
 from showctl.vehicle_status import VehicleStatus
 
 # Per-drone phases of the sequence.
@@ -1084,8 +1084,9 @@ class Flight:
         d = Path(self.cfg.log_dir)
         d.mkdir(parents=True, exist_ok=True)
         data = np.stack(self._log_rows)  # (T, N, C)
-        np.savez_compressed(d / "fly_log.npz", data=data, columns=np.array(self._LOG_COLUMNS))
-        with open(d / "fly_log.csv", "w", newline="") as f:
+        with atomic_output(d / "fly_log.npz", "wb") as fb:
+            np.savez_compressed(fb, data=data, columns=np.array(self._LOG_COLUMNS))
+        with atomic_output(d / "fly_log.csv", "w") as f:
             w = csv.writer(f)
             w.writerow(self._LOG_COLUMNS)
             for row in data.reshape(-1, data.shape[2]):
