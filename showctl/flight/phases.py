@@ -13,6 +13,8 @@ Per vehicle::
     TAKEOFF --at height--> CLIMB --at start slot, slow--> READY --show starts--> SHOW
     any airborne phase --lost (no position for lost_s)--> LOST (commanded to land once a second)
     SHOW --geofence breach--> LANDING
+    SHOW --left the offboard mode (RC/GCS override, its own failsafe)--> MODE_LOST (never
+        commanded again: whoever switched it flies it; kept as an obstacle)
     (land stage) --landing mode seen--> LANDING --disarmed--> DOWN
     (land stage) armed on the ground (before the climb, or touched down in the landing mode)
         --> disarm commanded (once a second) until it is disarmed
@@ -51,6 +53,11 @@ class Phase(enum.IntEnum):
     """Disarmed after flying."""
     LOST = 8
     """No position for ``lost_s``: commanded to land, kept as an obstacle."""
+    MODE_LOST = 9
+    """Left the show's mode mid-show (PX4 OFFBOARD, ArduCopter GUIDED): an RC or ground-station
+    override or its own failsafe flies it now, so fly never commands it again (no setpoint, mode,
+    land or disarm: fighting an operator's override is worse than losing a drone from the show);
+    its telemetry is still read and the others avoid it as an obstacle."""
 
 
 AIRBORNE = frozenset({Phase.TAKEOFF, Phase.CLIMB, Phase.READY, Phase.SHOW})
@@ -219,6 +226,8 @@ def _show(phase: Phase, obs: Observation) -> tuple[Phase, Action]:
         return Phase.LOST, Action.LAND
     if phase is Phase.LOST:
         return phase, Action.LAND
+    if phase is Phase.SHOW and not obs.offboard:
+        return Phase.MODE_LOST, Action.NONE
     if phase is Phase.SHOW:
         if obs.geofence_breach and not obs.stale:
             return Phase.LANDING, Action.LAND
@@ -231,12 +240,14 @@ def _show(phase: Phase, obs: Observation) -> tuple[Phase, Action]:
 def _hold(phase: Phase, obs: Observation) -> tuple[Phase, Action]:
     if phase is Phase.LOST:
         return phase, Action.LAND
-    if obs.armed and phase not in (Phase.LANDING, Phase.DOWN):
+    if obs.armed and phase not in (Phase.LANDING, Phase.DOWN, Phase.MODE_LOST):
         return phase, Action.HOLD
     return phase, Action.NONE
 
 
 def _land(phase: Phase, obs: Observation) -> tuple[Phase, Action]:
+    if phase is Phase.MODE_LOST:
+        return phase, Action.NONE
     if not obs.armed:
         return (phase if phase is Phase.PENDING else Phase.DOWN), Action.NONE
     on_ground = phase in (Phase.PENDING, Phase.ARMING) or (

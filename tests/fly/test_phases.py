@@ -27,6 +27,8 @@ AP_P = ArduCopter.profile
 
 
 def obs(stage: Stage = Stage.TAKEOFF, profile=PX4_P, **kw) -> Observation:
+    if stage is Stage.SHOW:  # in the show a vehicle is in its offboard mode unless a test says
+        kw.setdefault("offboard", True)
     return Observation(stage=stage, profile=profile, **kw)
 
 
@@ -121,6 +123,25 @@ def test_geofence_breach_lands_the_vehicle():
         Phase.LANDING,
         Action.NONE,
     )
+
+
+def test_leaving_the_offboard_mode_mid_show_is_never_fought():
+    """An RC/GCS override or the vehicle's own failsafe: MODE_LOST, never commanded again (no
+    setpoint, mode, land or disarm) in the show, the hold and the landing."""
+    s = obs(Stage.SHOW, armed=True, offboard=False)
+    assert step(Phase.SHOW, s) == (Phase.MODE_LOST, Action.NONE)
+    assert step(Phase.MODE_LOST, s._replace(offboard=True)) == (Phase.MODE_LOST, Action.NONE)
+    assert step(Phase.MODE_LOST, obs(Stage.HOLD, armed=True)) == (Phase.MODE_LOST, Action.NONE)
+    for kw in ({}, {"on_ground": True}, {"landing_mode": True, "on_ground": True}):
+        assert step(Phase.MODE_LOST, obs(Stage.LAND, armed=True, **kw)) == (
+            Phase.MODE_LOST,
+            Action.NONE,
+        )
+    # lost wins: a silent vehicle's last mode says nothing
+    lost = obs(Stage.SHOW, armed=True, offboard=False, position_age_s=3.2)
+    assert step(Phase.SHOW, lost) == (Phase.LOST, Action.LAND)
+    # a vehicle fly commanded to land (geofence) is not "mode lost"
+    assert step(Phase.LANDING, s._replace(landing_mode=True)) == (Phase.LANDING, Action.NONE)
 
 
 def test_a_stale_vehicle_is_not_judged_by_the_geofence():
