@@ -165,6 +165,24 @@ class VehicleLost(Event):
 
 
 @dataclass(frozen=True)
+class ModeLost(Event):
+    """A vehicle left the show's mode mid-show (an RC/GCS override or its own failsafe): fly no
+    longer commands it and avoids it as an obstacle."""
+
+    level: ClassVar[int] = logging.WARNING
+    drone: int
+    vehicle: str
+    mode: str
+    t_s: float
+
+    def text(self) -> str:
+        return (
+            f"drone {self.drone} ({self.vehicle}): left the show's mode for {self.mode} at show "
+            f"time {self.t_s:.1f} s; no longer commanded, avoided as an obstacle"
+        )
+
+
+@dataclass(frozen=True)
 class StartReached(Event):
     """The takeoff is over: ``ready`` of ``total`` vehicles hold their start positions."""
 
