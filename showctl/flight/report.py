@@ -54,8 +54,13 @@ LOG_COLUMNS: tuple[str, ...] = (
     "led_r",
     "led_g",
     "led_b",
+    "cmd_pos_e_m",
+    "cmd_pos_n_m",
+    "cmd_pos_u_m",
 )
-"""Columns of the fly log, in order."""
+"""Columns of the fly log, in order. ``cmd_pos_*``: the commanded position of ``--setpoint
+full-state`` (the commanded state itself, not the streamed setpoint, which leads it by the
+vehicle's lag); empty in the other modes, which command no position."""
 
 MAX_REPORT_EVENTS = 200
 """The report keeps the last this many events."""
@@ -81,6 +86,9 @@ class LogRow:
         Each drone's :class:`showctl.flight.phases.Phase` value.
     rgb
         LED colour (0..255), NaN when the show has none.
+    cmd_pos_m
+        Commanded position (``--setpoint full-state``), m; None (logged NaN) in the other
+        modes.
     """
 
     t_s: float
@@ -92,6 +100,7 @@ class LogRow:
     position_age_s: FloatArray
     phase: npt.NDArray[np.int64]
     rgb: FloatArray
+    cmd_pos_m: FloatArray | None = None
 
 
 class FlyLog:
@@ -118,6 +127,7 @@ class FlyLog:
                     row.position_age_s[:, None],
                     row.phase[:, None].astype(np.float64),
                     row.rgb,
+                    np.full((n, 3), np.nan) if row.cmd_pos_m is None else row.cmd_pos_m,
                 ],
                 axis=1,
             )
@@ -219,6 +229,10 @@ class TrackFigures:
         Ticks logged.
     dt_s
         Loop period, s.
+    max_command_error_m
+        Largest distance of a fresh drone from its commanded position (``--setpoint
+        full-state``: how well the vehicle itself follows the commanded state; None in the
+        other modes). The tracking errors above are measured against the reference.
     """
 
     per_vehicle_max_error_m: tuple[float | None, ...]
@@ -227,6 +241,7 @@ class TrackFigures:
     collisions: int
     steps: int
     dt_s: float
+    max_command_error_m: float | None = None
 
 
 def tracking_errors(
@@ -373,7 +388,11 @@ def track_figures(
             best = closest.distance_m
         for a, b in close_pairs(pos[k], rho_min_m, fresh[k]).tolist():
             pairs.add((a, b))
-    return TrackFigures(tuple(per), final, best, len(pairs), int(pos.shape[0]), dt_s)
+    cmd = log.columns("cmd_pos_e_m", "cmd_pos_n_m", "cmd_pos_u_m")
+    gap = np.linalg.norm(pos - cmd, axis=2)
+    gap = gap[fresh & np.isfinite(gap)]
+    worst = float(gap.max()) if gap.size else None
+    return TrackFigures(tuple(per), final, best, len(pairs), int(pos.shape[0]), dt_s, worst)
 
 
 @dataclass(frozen=True)
@@ -528,6 +547,11 @@ class FlyReport:
             out["collisions"] = t.collisions
             out["steps"] = t.steps
             out["dt_s"] = t.dt_s
+            out["max_command_error_m"] = t.max_command_error_m
+            # what the tracking figures measure: the measured position against the reference
+            out["tracking_error_of"] = (
+                "measured position - reference" if self.anchored
+                else "measured position - reference - mean deviation")
         if self.metrics is not None:
             out["metrics_drones"] = list(self.metrics_drones)
             for k, v in dict(self.metrics).items():

@@ -52,7 +52,7 @@ def test_columns_by_name_and_written_files(tmp_path):
     assert log.columns("pos_e_m", "pos_n_m", "pos_u_m")[-1, 2].tolist() == [4.0, 0.0, 5.0]
     log.write(tmp_path)
     npz = np.load(tmp_path / "fly_log.npz")
-    assert tuple(npz["columns"]) == LOG_COLUMNS and npz["data"].shape == (5, 3, 22)
+    assert tuple(npz["columns"]) == LOG_COLUMNS and npz["data"].shape == (5, 3, 25)
     head = (tmp_path / "fly_log.csv").read_text().splitlines()[0]
     assert head.split(",") == list(LOG_COLUMNS)
 
