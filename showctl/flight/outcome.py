@@ -14,7 +14,11 @@ Rules
   than :data:`STALE_LIMIT_S`, never breached the geofence, and no pair of fresh vehicles came
   below ``safety.min_distance_m``. Exit 0.
 * ``degraded``: the show ran to its end but one of those did not hold; each failure is a
-  :class:`Reason` (kind, drone, sysid, detail). Exit 1.
+  :class:`Reason` (kind, drone, sysid, detail). Exit 1. Besides those: a vehicle whose link
+  failed during the flight (``link_failed``: a TCP connection closed, even if it reconnected at
+  once; not counted again for a vehicle that was ``lost``), and a vehicle that left the show's
+  mode mid-show (``mode_lost``: PX4 out of OFFBOARD, ArduCopter out of GUIDED, e.g. an RC or
+  ground-station override or its own failsafe; the mode it went to and the show time are named).
 
 A vehicle whose position was older than :data:`STALE_LIMIT_S` flew that long on predictions: the
 barrier's bound for a stale vehicle (``keep_m - a_max (s + t)^2 / 2``) has lost 2 m at 4 m/s^2
@@ -61,6 +65,8 @@ ReasonKind = Literal[
     "below_min_distance",
     "collision",
     "geofence",
+    "link_failed",
+    "mode_lost",
 ]
 """Why a flight was not ``completed`` (``collision``: below ``rho_min``)."""
 
@@ -99,6 +105,15 @@ class VehicleFacts:
         The drone (1-based) of that pass (None: none).
     messages_lost
         Messages from this vehicle lost on the way (sequence gaps).
+    link_failures
+        Times its link failed (a TCP connection closed) between arming and the end of the flight.
+    link_down_s
+        Total time without a link over those failures, s on the flight's clock (None: unknown).
+    mode_lost_to
+        The mode it went to when it left the show's mode mid-show (the autopilot's name for it,
+        e.g. ``POSCTL``, ``LAND``); None: it never did.
+    mode_lost_t_s
+        Show time when that was first seen, s.
     """
 
     drone: int
@@ -112,6 +127,10 @@ class VehicleFacts:
     closest_m: float = math.inf
     closest_to: int | None = None
     messages_lost: int = 0
+    link_failures: int = 0
+    link_down_s: float | None = None
+    mode_lost_to: str | None = None
+    mode_lost_t_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -128,6 +147,10 @@ class VehicleOutcome:
     max_position_age_s: float | None
     closest_m: float | None
     messages_lost: int
+    link_failures: int = 0
+    link_down_s: float | None = None
+    mode_lost_to: str | None = None
+    mode_lost_t_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -168,6 +191,12 @@ def _who(v: VehicleFacts) -> str:
     return f"drone {v.drone} ({net}sysid {v.sysid})"
 
 
+def _link_words(who: str, v: VehicleFacts) -> str:
+    times = "once" if v.link_failures == 1 else f"{v.link_failures} times"
+    down = "" if v.link_down_s is None else f", {v.link_down_s:.2f} s without link in all"
+    return f"{who} link failed {times}{down}"
+
+
 def judge(
     vehicles: Sequence[VehicleFacts],
     fleet: FleetFacts,
@@ -200,9 +229,22 @@ def judge(
                     f"{who} stale for {v.max_position_age_s:.3g} s (limit {stale_limit_s:g} s)",
                 )
             )
+        if v.link_failures > 0 and not v.lost:
+            mine.append(Reason("link_failed", v.drone, v.sysid, _link_words(who, v)))
+        if v.mode_lost_to is not None and not v.lost:
+            at = "" if v.mode_lost_t_s is None else f" at show time {v.mode_lost_t_s:.1f} s"
+            mine.append(
+                Reason(
+                    "mode_lost",
+                    v.drone,
+                    v.sysid,
+                    f"{who} left the show's mode for {v.mode_lost_to}{at}",
+                )
+            )
         if v.geofence:
             mine.append(Reason("geofence", v.drone, v.sysid, f"{who} breached the geofence"))
-        if not v.finished and not v.lost and not v.geofence:
+        left = v.lost or v.geofence or v.mode_lost_to is not None
+        if not v.finished and not left:
             mine.append(Reason("not_finished", v.drone, v.sysid, f"{who} did not fly the show"))
         if not v.disarmed:
             what = "not seen landed and disarmed" if v.lost else "failed to land and disarm"
@@ -237,6 +279,10 @@ def judge(
                 ),
                 closest_m=v.closest_m if math.isfinite(v.closest_m) else None,
                 messages_lost=int(v.messages_lost),
+                link_failures=int(v.link_failures),
+                link_down_s=v.link_down_s,
+                mode_lost_to=v.mode_lost_to,
+                mode_lost_t_s=v.mode_lost_t_s,
             )
         )
         reasons += mine
@@ -293,3 +339,43 @@ def closest_passes(
             if dist < best[j]:
                 best[j], other[j] = dist, i
     return best, other
+
+
+class LinkDowntime:
+    """Per drone: link failures since :meth:`start` and the total time without a link.
+
+    Fed by the sequence with the fleet's counters and link states (times on the flight's clock,
+    s); holds no clock or socket itself.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.base = np.zeros(n, dtype=np.int64)
+        self.down_since = np.full(n, np.nan)
+        self.down_s = np.zeros(n)
+
+    def start(self, failures: Sequence[int]) -> None:
+        """The flight begins: failures counted so far (before arming) are not the flight's."""
+        self.base = np.asarray(failures, dtype=np.int64).copy()
+        self.down_since[:] = np.nan
+        self.down_s[:] = 0.0
+
+    def update(self, now_s: float, up: Sequence[bool]) -> None:
+        """The links' states at ``now_s``: a drone going down starts a gap, coming up ends it."""
+        u = np.asarray(up, dtype=bool)
+        going_down = ~u & np.isnan(self.down_since)
+        coming_up = u & ~np.isnan(self.down_since)
+        self.down_s[coming_up] += now_s - self.down_since[coming_up]
+        self.down_since[coming_up] = np.nan
+        self.down_since[going_down] = now_s
+
+    def failures(self, failures: Sequence[int]) -> npt.NDArray[np.int64]:
+        """``(N,)`` failures since :meth:`start` from the fleet's counters now."""
+        out: npt.NDArray[np.int64] = np.maximum(np.asarray(failures, dtype=np.int64) - self.base, 0)
+        return out
+
+    def total_s(self, now_s: float) -> FloatArray:
+        """``(N,)`` total time without a link up to ``now_s`` (a gap still open counts), s."""
+        open_ = ~np.isnan(self.down_since)
+        out: FloatArray = self.down_s.copy()
+        out[open_] += now_s - self.down_since[open_]
+        return out

@@ -68,6 +68,7 @@ from showctl.flight.gate import FleetParams, gate_checks, measured_response, rea
 from showctl.flight.logs import StreamingFlyLog
 from showctl.flight.outcome import (
     FleetFacts,
+    LinkDowntime,
     Outcome,
     VehicleFacts,
     closest_passes,
@@ -341,6 +342,11 @@ class Flight:
         self.next_status_s = -math.inf
         self.last_rgb: FloatArray | None = None
         """The LED colours of the last show tick (None before the show)."""
+        self.mode_lost: dict[int, tuple[str, float]] = {}
+        """Drone index -> (mode it went to, show time s) for vehicles that left the show's mode."""
+        self.links = LinkDowntime(self.n)
+        """Link failures and time without link per drone since the flight began."""
+        self._links_dirty = False
         fleet.on_text = self._on_text
         fleet.on_refusal = self._on_refusal
         if hasattr(fleet, "link_notes"):
@@ -372,6 +378,7 @@ class Flight:
             self._emit(ev.VehicleText(v.name(), int(st.severity), st.text))
 
     def _on_link(self, note: LinkNote) -> None:
+        self._links_dirty = True  # the links' states are read on the next tick
         if note.kind == "moved":
             self._emit(ev.AddressMoved(note.who, note.old, note.new))
         elif note.kind == "closed":
@@ -699,8 +706,24 @@ class Flight:
                     self._emit(
                         ev.VehicleLost(k + 1, self._vehicle(k).name(), o.position_age_s, stage_name)
                     )
+            if after is Phase.MODE_LOST and before is not Phase.MODE_LOST:
+                self._mode_lost(k)
             actions.append(act)
         return actions
+
+    def _mode_lost(self, k: int) -> None:
+        v = self._vehicle(k)
+        t = 0.0 if self.show_clock is None else self.fleet.clock() - self.show_clock.start_s
+        mode = v.autopilot.mode_name(v.custom_mode)
+        self.mode_lost[k] = (mode, t)
+        self._emit(ev.ModeLost(k + 1, v.name(), mode, t))
+
+    def _update_links(self, now: float) -> None:
+        """Read every drone's link state after a link note (gaps without link, per drone)."""
+        self._links_dirty = False
+        link_up = getattr(self.fleet, "link_up", None)
+        if link_up is not None and self.keys:
+            self.links.update(now, [bool(link_up(key)) for key in self.keys])
 
     def _command(self, k: int, act: Action, now: float) -> None:
         """Carry out the command actions of vehicle ``k`` (rate-limited per kind)."""
@@ -736,6 +759,10 @@ class Flight:
             "land": _Rate(self.n, LAND_RETRY_S),
             "disarm": _Rate(self.n, LAND_RETRY_S),
         }
+        self.links.start(
+            [int(getattr(self._vehicle(k), "link_failures", 0)) for k in range(self.n)]
+        )
+        self._links_dirty = True
         self.status_monitor = StatusMonitor(
             threshold_m=float(self.show.safety.min_distance_m),
             duration_s=float(self.show.duration_s),
@@ -1065,6 +1092,8 @@ class Flight:
         try:
             while self.stage is not Stage.DONE and self.landing_timeout is None:
                 now = fleet.clock()
+                if self._links_dirty:
+                    self._update_links(now)
                 new = next_stage(self.stage, self._fleet_observation(now))
                 if new is not self.stage:
                     self._enter(self.stage, new, now, controller)
@@ -1197,9 +1226,14 @@ class Flight:
             radius = max(float(self.show.safety.min_distance_m), self.rho_min)
             closest, partner = closest_passes(pos, fresh, radius)
         out = []
+        failures = self.links.failures(
+            [int(getattr(self.fleet.vehicles[key], "link_failures", 0)) for key in self.keys]
+        )
+        down_s = self.links.total_s(self.fleet.clock())
         for k, key in enumerate(self.keys):
             v = self.fleet.vehicles[key]
             lost = self.phase[k] == Phase.LOST
+            mode_lost = self.mode_lost.get(k)
             out.append(
                 VehicleFacts(
                     drone=k + 1,
@@ -1213,6 +1247,10 @@ class Flight:
                     closest_m=float(closest[k]),
                     closest_to=int(partner[k]) + 1 if partner[k] >= 0 else None,
                     messages_lost=v.messages_lost,  # sequence gaps of authenticated traffic
+                    link_failures=int(failures[k]),
+                    link_down_s=float(down_s[k]) if failures[k] and down_s[k] > 0 else None,
+                    mode_lost_to=None if mode_lost is None else mode_lost[0],
+                    mode_lost_t_s=None if mode_lost is None else mode_lost[1],
                 )
             )
         return out
