@@ -258,7 +258,12 @@ def tracking_errors(
 
 
 _FLYING = np.array(
-    [int(p) for p in (Phase.TAKEOFF, Phase.CLIMB, Phase.READY, Phase.SHOW, Phase.LANDING)]
+    [
+        int(p)
+        for p in (
+            Phase.TAKEOFF, Phase.CLIMB, Phase.READY, Phase.SHOW, Phase.LANDING, Phase.MODE_LOST
+        )
+    ]
 )
 """Phases whose vehicles count in the live distances (in the air or coming down)."""
 
