@@ -328,3 +328,40 @@ def test_everyone_landed_and_kept_clear(run):
     assert not np.any(final["armed"]) and np.all(final["landed"]), final
     assert min_true_distance(run["truth"]) >= 1.0
     assert run["report"]["metrics_drones"] == [1, 3]
+
+
+# --- PX4: the vehicle's own failsafe takes it out of OFFBOARD --------------------------------
+@pytest.fixture(scope="module")
+def px4_run() -> Any:
+    from flyharness import fly_sitl
+
+    def battery_3s_into_show(emu: Any, flight: Flight) -> None:
+        def show_t() -> float:
+            clock = flight.show_clock
+            return -math.inf if clock is None else flight.fleet.clock() - clock.start_s
+
+        if emu.wait_until(lambda: show_t() > 3.0, 90):
+            emu.fail_battery(2)  # sysid 3: battery critical, PX4 lands by itself
+
+    return fly_sitl(SHOW, flavor="px4", speedup=3.0, during=battery_3s_into_show)
+
+
+@pytest.mark.timeout(200)
+def test_px4_battery_failsafe_is_mode_lost_to_auto_land(px4_run):
+    run = px4_run
+    assert isinstance(run.error, SafetyError), run.error
+    rep = run.report
+    assert rep["outcome"] == "degraded", rep["reasons"]
+    assert {(r["kind"], r["sysid"]) for r in rep["reasons"]} == {("mode_lost", 3)}, rep["reasons"]
+    (e,) = run.of(ev.ModeLost)
+    assert (e.drone, e.mode) == (3, "AUTO.LAND") and 3.0 <= e.t_s <= 4.5, e
+    assert rep["vehicles"][2]["phase"] == "mode_lost"
+    # fly never took it back into OFFBOARD: it landed where it was and disarmed by itself (PX4
+    # then shows the user's intended mode, OFFBOARD, again, disarmed on the ground)
+    mode = np.asarray(run.truth["mode"])[:, 2]
+    armed = np.asarray(run.truth["armed"])[:, 2]
+    i = int(np.flatnonzero(mode == "AUTO.LAND")[0])
+    assert set(mode[i:][armed[i:]].tolist()) == {"AUTO.LAND"}
+    assert not np.any(run.final["armed"]) and np.all(run.final["landed"]), run.final
+    assert min_true_distance(run.truth) >= 1.0
+    assert rep["metrics_drones"] == [1, 2]
