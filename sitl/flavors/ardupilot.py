@@ -9,9 +9,9 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavc
 
-from sitl import modes
+from sitl import failsafes, modes
 from sitl.flavors.base import MANUAL_FLAGS, Behaviour, Flavor, MaskResult, ModeSpec, Refusal
-from sitl.params import ARDUPILOT_PARAMS, ParamTable
+from sitl.params import ARDUPILOT_PARAMS, P_INT16, P_REAL32, ParamTable
 from sitl.vehicle import VehicleParams
 
 if TYPE_CHECKING:
@@ -71,7 +71,10 @@ class ArduPilotFlavor(Flavor):
         mavc.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
         mavc.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME", "BATTERY_STATUS"),
     }
-    params = ARDUPILOT_PARAMS
+    # RTL_CONE_SLOPE (0 off), RTL_CLIMB_MIN (cm), RTL_SPEED (cm/s, 0: WPNAV_SPEED): readable and
+    # settable, not modelled (no cone, no extra climb, the return flies the loop's approach)
+    params = {**ARDUPILOT_PARAMS, "RTL_CONE_SLOPE": (3.0, P_REAL32),
+              "RTL_CLIMB_MIN": (0, P_INT16), "RTL_SPEED": (0, P_INT16)}
     sysid_param = "MAV_SYSID"
     param_bytewise = False
     frames = (
@@ -270,6 +273,8 @@ class ArduPilotFlavor(Flavor):
                     & (t - f.last_gcs_hb_t_s > p.column("FS_GCS_TIMEOUT", t)))
         for i in np.nonzero(gcs_lost)[0]:
             self.gcs_failsafe(emu, int(i), t)
+        # RTL over home: RTL_LOIT_TIME, RTL_ALT_FINAL (sitl.failsafes)
+        failsafes.rtl_over_home(emu, t, failsafes.ardupilot_rtl_home(emu, t))
 
     def gcs_failsafe(self, emu: Emulator, i: int, t: float) -> None:
         """Carry out FS_GCS_ENABLE for vehicle ``i`` (Copter 4.7's failsafe_gcs_on_event)."""

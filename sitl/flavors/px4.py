@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mavc
 
-from sitl import modes
+from sitl import failsafes, modes
 from sitl.flavors.base import (
     AUTO_FLAGS,
     MANUAL_FLAGS,
@@ -19,7 +19,7 @@ from sitl.flavors.base import (
     ModeSpec,
     Refusal,
 )
-from sitl.params import PX4_PARAMS, ParamTable
+from sitl.params import P_INT32, PX4_PARAMS, ParamTable
 from sitl.vehicle import Command, VehicleParams
 
 if TYPE_CHECKING:
@@ -93,7 +93,8 @@ class PX4Flavor(Flavor):
         "TIMESYNC": 10.0,
         "SYSTEM_TIME": 1.0,
     }
-    params = PX4_PARAMS
+    # RTL_CONE_ANG: the return-altitude cone (0 off, 25-90 deg; readable/settable, not modelled)
+    params = {**PX4_PARAMS, "RTL_CONE_ANG": (45, P_INT32)}
     sysid_param = "MAV_SYS_ID"
     param_bytewise = True
     frames = (mavc.MAV_FRAME_LOCAL_NED, mavc.MAV_FRAME_BODY_NED)
@@ -275,6 +276,8 @@ class PX4Flavor(Flavor):
             target = OFFBOARD_LOSS_MODE.get(act, "AUTO.LAND")
             modes.set_mode(emu, int(i), self.mode_index(target), t)
             f.failsafe[i] = True
+        # Return mode over home: RTL_DESCEND_ALT, RTL_LAND_DELAY (sitl.failsafes)
+        failsafes.rtl_over_home(emu, t, failsafes.px4_rtl_home(emu, t))
 
     # ------------------------------------------------------------------ mode changes
     def request_mode(self, emu: Emulator, i: int, cmd: int, idx: int, m: Any) -> None:

@@ -101,11 +101,13 @@ def fly_then_lose_link(emu: Emulator, g: Gcs, flavor: str) -> tuple[float, np.nd
 
 CASES = [
     ("px4", "land", {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 4}, {}),
-    ("px4", "rtl", {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 3},
-     {"RTL_RETURN_ALT": [8.0, 10.0, 12.0]}),
+    ("px4", "rtl", {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 3, "RTL_LAND_DELAY": 4.0,
+                    "RTL_CONE_ANG": 0},
+     {"RTL_RETURN_ALT": [8.0, 10.0, 12.0], "RTL_DESCEND_ALT": [8.0, 7.0, 12.0]}),
     ("px4", "hold", {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5}, {}),
     ("ardupilot", "land", {"FS_GCS_ENABLE": 5, "FS_GCS_TIMEOUT": 2.0}, {}),
-    ("ardupilot", "rtl", {"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 2.0},
+    ("ardupilot", "rtl", {"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 2.0, "RTL_LOIT_TIME": 4000,
+                          "RTL_CONE_SLOPE": 0.0, "RTL_CLIMB_MIN": 0, "RTL_ALT_FINAL": 0},
      {"RTL_ALT": [800, 1000, 1200]}),
     ("ardupilot", "hold", {"FS_GCS_ENABLE": 7, "FS_GCS_TIMEOUT": 2.0}, {}),
 ]
@@ -153,3 +155,15 @@ def test_link_loss_policy_carried_out_by_each_vehicle(
         assert np.allclose(peak, alts, atol=0.5), peak  # each at its own return altitude
         assert np.all(np.linalg.norm(end[:, 0:2] - home[:, 0:2], axis=1) < 1.5)
         assert set(hist["mode"][after][:, 0]) >= {"AUTO.RTL" if flavor == "px4" else "RTL"}
+        # over home: PX4 descends to RTL_DESCEND_ALT (if lower) and waits RTL_LAND_DELAY there,
+        # ArduCopter loiters RTL_LOIT_TIME at the return altitude; then each lands
+        loiter = (np.minimum(alts, per_vehicle["RTL_DESCEND_ALT"]) if flavor == "px4" else alts)
+        t_after, p_after = hist["t_s"][after], hist["pos_enu_m"][after]
+        for i in range(N):
+            near = np.linalg.norm(p_after[:, i, 0:2] - home[i, 0:2], axis=1) < 1.0
+            over = near & (np.abs(p_after[:, i, 2] - loiter[i]) < 0.3)
+            assert over.any(), (i, loiter[i])
+            below = np.nonzero(near & (p_after[:, i, 2] < loiter[i] - 0.5))[0]
+            assert len(below), i
+            waited = t_after[below[0]] - t_after[np.nonzero(over)[0][0]]
+            assert 4.0 <= waited <= 6.5, (i, waited)
