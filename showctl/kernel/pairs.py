@@ -20,6 +20,51 @@ MAX_CELLS_PER_POINT = 64
 
 
 @njit
+def _scan(xs: np.ndarray, members: np.ndarray, cnt: np.ndarray, cell: np.ndarray,
+          n0: int, n1: int, n2: int, r2: float, pi: np.ndarray, pj: np.ndarray) -> int:
+    """Write the pairs of the binned points into ``pi``, ``pj`` while they have room; return
+    how many there are (more than their length: the caller grows them and scans again).
+
+    The output arrays are never reassigned inside the loop (a reassigned array costs numba an
+    atomic reference count per iteration: 90 % of this loop's time), and the test does not
+    branch (a mispredicted branch per candidate was a third of the rest).
+    """
+    n = xs.shape[0]
+    cap = pi.shape[0]
+    npairs = 0
+    for q in range(n):
+        c = cell[members[q]]
+        c2 = c % n2
+        c1 = (c // n2) % n1
+        c0 = c // (n1 * n2)
+        x0 = xs[q, 0]
+        y0 = xs[q, 1]
+        z0 = xs[q, 2]
+        i = members[q]
+        # the forward half of the 3 x 3 x 3 block: each pair is met once
+        for a in range(c0, min(c0 + 2, n0)):
+            for b in range(max(c1 - 1, 0) if a > c0 else c1, min(c1 + 2, n1)):
+                own = a == c0 and b == c1
+                row = (a * n1 + b) * n2
+                w0 = q + 1 if own else cnt[row + max(c2 - 1, 0)]
+                w1 = cnt[row + min(c2 + 2, n2)]
+                for w in range(w0, w1):
+                    x = x0 - xs[w, 0]
+                    y = y0 - xs[w, 1]
+                    z = z0 - xs[w, 2]
+                    if npairs < cap:  # branchless: written always, kept when close
+                        pi[npairs] = i
+                        pj[npairs] = members[w]
+                    npairs += 1 if x * x + y * y + z * z <= r2 else 0
+    for p in range(min(npairs, cap)):
+        if pi[p] > pj[p]:
+            i = pi[p]
+            pi[p] = pj[p]
+            pj[p] = i
+    return npairs
+
+
+@njit
 def cell_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, bool]:
     """``(pi, pj, ok)``: the pairs at most ``radius_m`` apart, ``pi < pj`` (in cell order,
     not sorted).
@@ -47,11 +92,17 @@ def cell_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray
         hi0 = max(hi0, pos[r, 0])
         hi1 = max(hi1, pos[r, 1])
         hi2 = max(hi2, pos[r, 2])
-    n0 = int((hi0 - lo0) / radius_m) + 1
-    n1 = int((hi1 - lo1) / radius_m) + 1
-    n2 = int((hi2 - lo2) / radius_m) + 1
-    if float(n0) * float(n1) * float(n2) > MAX_CELLS_PER_POINT * n + 64:
+    if not (math.isfinite(hi0 - lo0) and math.isfinite(hi1 - lo1)
+            and math.isfinite(hi2 - lo2)):
         return empty, empty.copy(), False
+    n0f = math.floor((hi0 - lo0) / radius_m) + 1.0
+    n1f = math.floor((hi1 - lo1) / radius_m) + 1.0
+    n2f = math.floor((hi2 - lo2) / radius_m) + 1.0
+    if n0f * n1f * n2f > MAX_CELLS_PER_POINT * n + 64:
+        return empty, empty.copy(), False
+    n0 = int(n0f)
+    n1 = int(n1f)
+    n2 = int(n2f)
     ncell = n0 * n1 * n2
     cell = np.empty(n, dtype=np.int64)
     cnt = np.zeros(ncell + 1, dtype=np.int64)
@@ -77,43 +128,13 @@ def cell_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray
         xs[q, 1] = pos[r, 1]
         xs[q, 2] = pos[r, 2]
     r2 = radius_m * radius_m
-    cap = 8 * n
-    pi = np.empty(cap, dtype=np.int64)
-    pj = np.empty(cap, dtype=np.int64)
-    npairs = 0
-    for q in range(n):
-        c = cell[members[q]]
-        c2 = c % n2
-        c1 = (c // n2) % n1
-        c0 = c // (n1 * n2)
-        x0 = xs[q, 0]
-        y0 = xs[q, 1]
-        z0 = xs[q, 2]
-        # the forward half of the 3 x 3 x 3 block: each pair is met once
-        for a in range(c0, min(c0 + 2, n0)):
-            for b in range(max(c1 - 1, 0) if a > c0 else c1, min(c1 + 2, n1)):
-                own = a == c0 and b == c1
-                row = (a * n1 + b) * n2
-                w0 = q + 1 if own else cnt[row + max(c2 - 1, 0)]
-                w1 = cnt[row + min(c2 + 2, n2)]
-                for w in range(w0, w1):
-                    x = x0 - xs[w, 0]
-                    y = y0 - xs[w, 1]
-                    z = z0 - xs[w, 2]
-                    if x * x + y * y + z * z <= r2:
-                        if npairs == cap:
-                            cap = 2 * cap
-                            pi2 = np.empty(cap, dtype=np.int64)
-                            pj2 = np.empty(cap, dtype=np.int64)
-                            pi2[:npairs] = pi[:npairs]
-                            pj2[:npairs] = pj[:npairs]
-                            pi = pi2
-                            pj = pj2
-                        i = members[q]
-                        j = members[w]
-                        pi[npairs] = min(i, j)
-                        pj[npairs] = max(i, j)
-                        npairs += 1
+    pi = np.empty(8 * n, dtype=np.int64)
+    pj = np.empty(8 * n, dtype=np.int64)
+    npairs = _scan(xs, members, cnt, cell, n0, n1, n2, r2, pi, pj)
+    if npairs > pi.shape[0]:
+        pi = np.empty(npairs, dtype=np.int64)
+        pj = np.empty(npairs, dtype=np.int64)
+        _scan(xs, members, cnt, cell, n0, n1, n2, r2, pi, pj)
     return pi[:npairs].copy(), pj[:npairs].copy(), True
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from showctl.kernel import kernel_name
 from showctl.sim.backend import Backend, Setpoints
 from showctl.sim.blockref import BlockReference
-from showctl.sim.fast import fused_supported, run_fused
+from showctl.sim.fast import final_frame, fused_supported, run_fused
 from showctl.sim.metrics import FlightMonitor, SimMetrics
 from showctl.sim.plant import DoubleIntegratorBackend, VehicleResponse, make_plant
 
@@ -299,18 +299,22 @@ def simulate(
                 for k in range(lo + (-lo) % tick, hi, tick):
                     progress(k, steps)
 
-        run_fused(ctrl, backend, mon, ctrl.reference, t0_s=0.0, dt_s=dt_s, steps=steps,
-                  rec=rec, outs={"t": out_t, "pos": out_pos, "vel": out_vel, "acc": out_acc,
-                                 "h": out_h, "av": out_av},
-                  avoid_on=avoid_on, py_tick=py_tick, after=after)
+        lists = run_fused(ctrl, backend, mon, ctrl.reference, t0_s=0.0, dt_s=dt_s,
+                          steps=steps, rec=rec,
+                          outs={"t": out_t, "pos": out_pos, "vel": out_vel, "acc": out_acc,
+                                "h": out_h, "av": out_av},
+                          avoid_on=avoid_on, py_tick=py_tick, after=after)
         pos, vel = backend.states()
+        t_end = steps * dt_s
+        h_end = ref.h(t_end)
+        final_frame(mon, lists, t_end, pos, h_end)
     else:
         pos, vel = closed_loop(ctrl, backend, t0_s=0.0, dt_s=dt_s, steps=steps,
                                observer=observe)
+        t_end = steps * dt_s
+        h_end = ref.h(t_end)
+        mon.update(t_end, pos, h_end, None, None)
     slot = (steps - 1) // rec + 1
-    t_end = steps * dt_s
-    h_end = ref.h(t_end)
-    mon.update(t_end, pos, h_end, None, None)
     wall = clock() - w0
     out_t[slot], out_pos[slot], out_vel[slot], out_h[slot] = t_end, pos, vel, h_end
     slot += 1
