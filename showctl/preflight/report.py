@@ -33,6 +33,9 @@ CheckId = Literal[
     # live vehicles (showctl.preflight.live)
     "vehicle_missing", "heartbeat", "position", "gps_fix", "battery_level", "armed", "landed",
     "slot", "autopilot",
+    # the vehicles' own link-loss failsafe (showctl.preflight.live): the forecast of a total
+    # loss of the ground station, and (live) each vehicle's failsafe parameters
+    "link_loss", "failsafe",
 ]
 """Every preflight check's id: findings are told apart by it, never by their message."""
 
@@ -314,6 +317,8 @@ _FIGURES: dict[str, tuple[tuple[str, ...], str, str, str, str,
                       ("sim", "min_distance_t_s"), ("sim", "min_distance_drones")),
     "sim_speed": (("sim", "max_horizontal_speed_m_s"), "simulated max horizontal speed", "m/s",
                   "<=", "h_speed", None, None),
+    "link_loss": (("link_loss", "min_distance_m"), "min distance after a link loss", "m", ">=",
+                  "min_distance", ("link_loss", "loss_t_s"), ("link_loss", "drones")),
     "mc_min_distance": (("monte_carlo", "worst", "min_distance_m", "value"),
                         "worst trial's min distance", "m", ">=", "min_distance", None, None),
     "mc_collision": (("monte_carlo", "worst", "min_distance_m", "value"),
