@@ -41,6 +41,7 @@ are :func:`showctl.show.limits.effective_limits`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -52,12 +53,14 @@ from scipy.optimize import minimize_scalar
 
 from showctl.geometry import (
     chord_closest_approach,
+    close_pairs,
     closing_speed,
     min_pair_distance,
-    pair_distances,
     signed_distance_to_polygon,
 )
+from showctl.kernel import use_numba
 from showctl.kernel.pairs import close_pairs_fast
+from showctl.preflight import _fast
 from showctl.preflight.bounds import check_supported, deriv_bound, eval_items, jump_times
 from showctl.preflight.report import CheckId, Finding, PreflightReport
 from showctl.show.limits import binding_key, effective_limits
@@ -74,6 +77,11 @@ NAV_SPEED_EPS_M_S = 0.1
 """Horizontal speed below which a drone counts as not moving sideways, m/s."""
 MAX_POLISH = 400
 """At most this many violating pairs get their closest approach polished to 1 ms."""
+TIE = 1e-12
+"""Relative difference within which two values of a worst case count as equal (the earliest
+time, then the lowest drone or pair, is reported)."""
+VERLET_SKIN = 0.5
+"""Skin of the compiled path's Verlet lists, as a fraction of the search radius."""
 
 
 # --------------------------------------------------------------------------- per-drone checks
@@ -95,6 +103,10 @@ class _DroneCheck:
     q: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
     ub: UpperBound
     report: Callable[[float, np.ndarray, np.ndarray], tuple[float, float, str]]
+    code: int = -1
+    """The same ``q`` and ``ub`` in :func:`showctl.preflight._fast.drone_checks` (-1: none)."""
+    par: tuple[float, float] = (0.0, 0.0)
+    """Parameters of ``code``."""
 
 
 _Ends = tuple[np.ndarray, np.ndarray]
@@ -106,11 +118,38 @@ UpperBound = Callable[
 
 
 def _nxy(v: np.ndarray) -> np.ndarray:
-    return np.asarray(np.hypot(v[..., 0], v[..., 1]))
+    x, y = v[..., 0], v[..., 1]
+    return np.asarray(np.sqrt(x * x + y * y))
 
 
 def _nrm(v: np.ndarray) -> np.ndarray:
-    return np.asarray(np.sqrt(np.sum(v * v, axis=-1)))
+    """Row norms, summed x, y, z in that order (as the compiled kernels do)."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.asarray(np.sqrt(x * x + y * y + z * z))
+
+
+def _better(new: tuple[float, float, int, int], old: tuple[float, float, int, int]) -> bool:
+    """Whether ``new = (value, t, i, j)`` replaces ``old`` as a maximum: larger by more than
+    ``TIE`` (relative), or within it and earlier, then the lower pair. Near-equal values (a
+    rigid formation, a repeated sinusoid) are then reported the same way whatever the order of
+    evaluation and the rounding of the sampler."""
+    v, t, i, j = new
+    bv, bt, bi, bj = old
+    tol = TIE * max(1.0, abs(bv)) if math.isfinite(bv) else 0.0
+    if v > bv + tol:
+        return True
+    if v < bv - tol or not t == t:
+        return False
+    if t != bt:
+        return bool(t < bt) or not bt == bt
+    return (i, j) < (bi, bj)
+
+
+def _first_max(v: np.ndarray) -> int:
+    """Index of the first value within ``TIE`` of the maximum of ``v``."""
+    top = float(np.max(v))
+    tol = TIE * max(1.0, abs(top)) if math.isfinite(top) else 0.0
+    return int(np.flatnonzero(v >= top - tol)[0])
 
 
 def _lip(lfun: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> UpperBound:
@@ -148,7 +187,7 @@ def _drone_checks(show: Show) -> list[_DroneCheck]:
     def limited(
         name: CheckId, unit: str, what: str, limit: float,
         q: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-        lipschitz: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        lipschitz: Callable[[np.ndarray, np.ndarray], np.ndarray], code: int,
     ) -> _DroneCheck:
         """A speed or acceleration check: ``q`` at most ``limit``, Lipschitz with ``lipschitz``."""
 
@@ -159,22 +198,25 @@ def _drone_checks(show: Show) -> list[_DroneCheck]:
                                f"{key}: raise it or lengthen the transition (a later t, or "
                                "t: auto)")
 
-        return _DroneCheck(name, unit, limit, q, _lip(lipschitz), rep)
+        return _DroneCheck(name, unit, limit, q, _lip(lipschitz), rep, code)
 
     out.append(limited("horizontal_speed", "m/s", "horizontal speed", lh,
-                       lambda h, hd, hdd: _nxy(hd), lambda A, J: _nxy(A)))
+                       lambda h, hd, hdd: _nxy(hd), lambda A, J: _nxy(A), _fast.HSPEED))
     out.append(limited("vertical_speed", "m/s", "vertical speed", lv,
-                       lambda h, hd, hdd: np.abs(hd[..., 2]), lambda A, J: A[..., 2]))
+                       lambda h, hd, hdd: np.abs(hd[..., 2]), lambda A, J: A[..., 2],
+                       _fast.VSPEED))
     out.append(limited("acceleration", "m/s^2", "acceleration", la,
-                       lambda h, hd, hdd: _nrm(hdd), lambda A, J: _nrm(J)))
+                       lambda h, hd, hdd: _nrm(hdd), lambda A, J: _nrm(J), _fast.ACCEL))
     if eff.horizontal_accel_binds:
         out.append(limited("horizontal_accel", "m/s^2", "horizontal acceleration",
                            eff.max_horizontal_accel_m_s2,
-                           lambda h, hd, hdd: _nxy(hdd), lambda A, J: _nxy(J)))
+                           lambda h, hd, hdd: _nxy(hdd), lambda A, J: _nxy(J),
+                           _fast.HACCEL))
     if eff.vertical_accel_binds:
         out.append(limited("vertical_accel", "m/s^2", "vertical acceleration",
                            eff.max_vertical_accel_m_s2,
-                           lambda h, hd, hdd: np.abs(hdd[..., 2]), lambda A, J: J[..., 2]))
+                           lambda h, hd, hdd: np.abs(hdd[..., 2]), lambda A, J: J[..., 2],
+                           _fast.VACCEL))
     amax = s.max_altitude_m
     out.append(
         _DroneCheck(
@@ -184,6 +226,7 @@ def _drone_checks(show: Show) -> list[_DroneCheck]:
             lambda q, h, hd: (q, amax, f"flies at {q:.4g} m, above the maximum {amax:g} m: "
                               "raise safety.max_altitude_m or lower the formation (or "
                               "altitude_m)"),
+            _fast.HEIGHT, (1.0, 0.0),
         )
     )
     out.append(
@@ -193,6 +236,7 @@ def _drone_checks(show: Show) -> list[_DroneCheck]:
             _height_ub(-1.0),
             lambda q, h, hd: (-q, 0.0, f"goes {q:.3g} m below the ground (z = 0): raise "
                               "altitude_m or the formation"),
+            _fast.HEIGHT, (-1.0, 0.0),
         )
     )
     if s.min_nav_altitude_m > 0:
@@ -223,7 +267,8 @@ def _drone_checks(show: Show) -> list[_DroneCheck]:
                 "(or lower safety.min_nav_altitude_m)",
             )
 
-        out.append(_DroneCheck("min_nav_altitude", "m", 0.0, nav_q, nav_ub, nav_rep))
+        out.append(_DroneCheck("min_nav_altitude", "m", 0.0, nav_q, nav_ub, nav_rep,
+                               _fast.MIN_NAV, (zmin, eps)))
     gf = s.geofence
     if gf is not None and gf.ceiling_m is not None:
         cl = gf.ceiling_m - gf.margin_m
@@ -238,6 +283,7 @@ def _drone_checks(show: Show) -> list[_DroneCheck]:
                     f"flies at {q:.4g} m, above the fence ceiling {ceil:g} m less its margin "
                     f"{marg:g} m: raise safety.geofence.ceiling_m or lower the formation",
                 ),
+                _fast.HEIGHT, (1.0, 0.0),
             )
         )
     if gf is not None and gf.polygon_enu_m is not None:
@@ -304,17 +350,26 @@ class _Worst:
         )
 
     def add(self, drone: np.ndarray, q: np.ndarray, t: np.ndarray) -> None:
+        """Record values ``q`` of drones ``drone`` at times ``t``: per drone the largest, within
+        ``TIE`` the earliest (see :func:`_better`)."""
         if not len(drone):
             return
-        order = np.lexsort((-q, drone))
-        d, qq, tt = drone[order], q[order], t[order]
+        top = np.full(len(self.q), -np.inf)
+        np.maximum.at(top, drone, q)
+        tol = TIE * np.maximum(1.0, np.abs(top[drone]))
+        near = q >= top[drone] - tol
+        d, qq, tt = drone[near], q[near], t[near]
+        order = np.lexsort((tt, d))
+        d, qq, tt = d[order], qq[order], tt[order]
         first = np.r_[True, d[1:] != d[:-1]]
         dd, qb, tb = d[first], qq[first], tt[first]
-        better = qb > self.q[dd]
+        old, told = self.q[dd], self.t[dd]
+        otol = np.where(np.isfinite(old), TIE * np.maximum(1.0, np.abs(old)), 0.0)
+        better = (qb > old + otol) | ((qb >= old - otol) & (tb < told))
         self.q[dd[better]] = qb[better]
         self.t[dd[better]] = tb[better]
-        np.minimum.at(self.first, d, t)
-        np.maximum.at(self.last, d, t)
+        np.minimum.at(self.first, drone, t)
+        np.maximum.at(self.last, drone, t)
 
 
 def _refine_drone(
@@ -435,23 +490,340 @@ def _closing(
 ) -> tuple[float, float, int, int]:
     """Largest closing speed ``-d|r|/dt`` at the ends of each interval, over the pairs whose
     chord enters the zone during it (the speed at which they approach the avoidance disc).
-    Inputs are per (interval, pair) item: relative positions and velocities at both ends."""
+    Inputs are per (interval, pair) item: relative positions and velocities at both ends; ties
+    within ``TIE`` go to the earliest time, then the lowest pair."""
     inz = chord <= zone
     if not inz.any():
         return best
-    out = best
-    for r, rd, t in ((ra, rda, ta), (rb, rdb, tb)):
-        vc = closing_speed(r[inz], rd[inz])
-        k = int(np.argmax(vc))
-        if vc[k] > out[0]:
-            out = (float(vc[k]), float(t[inz][k]), int(pi[inz][k]), int(pj[inz][k]))
-    return out
+    vc = np.concatenate([closing_speed(ra[inz], rda[inz]), closing_speed(rb[inz], rdb[inz])])
+    tt = np.concatenate([ta[inz], tb[inz]])
+    ii = np.concatenate([pi[inz], pi[inz]])
+    jj = np.concatenate([pj[inz], pj[inz]])
+    top = float(vc.max())
+    near = np.flatnonzero(vc >= top - TIE * max(1.0, abs(top)))
+    k = near[np.lexsort((jj[near], ii[near], tt[near]))[0]]
+    new = (float(vc[k]), float(tt[k]), int(ii[k]), int(jj[k]))
+    return new if _better(new, best) else best
+
+
+def _sample_min(pos: np.ndarray, pairs: np.ndarray | None = None) -> tuple[float, int, int]:
+    """The closest pair of one sample ``(d, i, j)``: among ``pairs`` (sorted; None: found with
+    the nearest-neighbour query), the first within ``TIE`` of the smallest distance."""
+    if pairs is None:
+        closest = min_pair_distance(pos)
+        if closest is None:
+            return math.inf, -1, -1
+        d0 = closest.distance_m
+        pairs = close_pairs(pos, d0 * (1.0 + 1e-9) + 1e-9)
+    dd = _nrm(pos[pairs[:, 0]] - pos[pairs[:, 1]])
+    k = _first_max(-dd)
+    return float(dd[k]), int(pairs[k, 0]), int(pairs[k, 1])
+
+
+@dataclass
+class _Acc:
+    """What the chunks accumulate: per-drone worst values, the pair log, the sampled minimum
+    distance and the largest closing speed (``(value, t, i, j)``), peaks and counters."""
+
+    worst: list[_Worst]
+    log: _PairLog
+    gmin: tuple[float, float, int, int] = (math.inf, math.nan, -1, -1)
+    closing: tuple[float, float, int, int] = (0.0, math.nan, -1, -1)
+    peaks: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.array([0.0, 0.0, 0.0, -np.inf, np.inf]))
+    refined: int = 0
+    unproven_pairs: int = 0
+    pair_evals: int = 0
+
+    def sample_min(self, d: float, t: float, i: int, j: int) -> None:
+        """Offer a sample's closest pair to the running minimum."""
+        if i >= 0 and _better((-d, t, i, j), (-self.gmin[0], *self.gmin[1:])):
+            self.gmin = (d, t, i, j)
+
+
+@dataclass
+class _Ctx:
+    """The fixed inputs of a run of the reference checks."""
+
+    show: Show
+    checks: list[_DroneCheck]
+    lift: np.ndarray
+    thr_d: float
+    zone: float
+    r_search: float
+
+
+def _drone_chunk(
+    ctx: _Ctx, acc: _Acc, tc: np.ndarray, h: np.ndarray, hd: np.ndarray, hdd: np.ndarray,
+    A: np.ndarray, J: np.ndarray, checks: list[int],
+) -> None:
+    """The numpy per-drone checks ``checks`` (indices) of a chunk: sampled violations, and
+    intervals whose bound cannot exclude one refined."""
+    m = len(tc) - 1
+    dt = np.diff(tc)
+    ea = (h[:-1], hd[:-1])
+    eb = (h[1:], hd[1:])
+    for c in checks:
+        chk, w = ctx.checks[c], acc.worst[c]
+        q = chk.q(h, hd, hdd)
+        thr = chk.limit + TOL
+        bad = q > thr
+        if bad.any():
+            rows, cols = np.nonzero(bad)
+            w.add(cols, q[rows, cols], tc[rows])
+        if m == 0:
+            continue
+        ub = chk.ub(q[:-1], q[1:], ea, eb, A, J, dt[:, None])
+        und = (ub > thr) & (q[:-1] <= thr) & (q[1:] <= thr)
+        if und.any():
+            rows, cols = np.nonzero(und)
+            acc.refined += _refine_drone(
+                ctx.show, chk, ctx.lift, tc[rows], tc[rows + 1], cols, A[rows, cols],
+                J[rows, cols], w,
+            )
+
+
+def _radii(ctx: _Ctx, tc: np.ndarray, speed: np.ndarray, anrm: np.ndarray) -> np.ndarray:
+    """Search radius at each sample of a chunk: ``R + V dt`` with ``V`` bounding every drone's
+    speed on the adjacent intervals (a pair farther apart at both ends of an interval cannot
+    come within ``R`` inside it)."""
+    dt = np.diff(tc)
+    vsup = (np.maximum(speed[:-1], speed[1:]) + 0.5 * anrm * dt[:, None]).max(axis=1)
+    reach = vsup * dt
+    reach_at = np.zeros(len(tc))
+    reach_at[:-1] = reach
+    reach_at[1:] = np.maximum(reach_at[1:], reach)
+    return np.asarray(ctx.r_search + reach_at)
+
+
+def _pair_items(
+    ctx: _Ctx, acc: _Acc, tc: np.ndarray, h: np.ndarray, hd: np.ndarray, speed: np.ndarray,
+    anrm: np.ndarray, kk_: np.ndarray, pi: np.ndarray, pj: np.ndarray,
+) -> None:
+    """The pair checks of (interval ``kk_``, pair ``pi < pj``) items, numpy: sampled distances,
+    closing speeds, and the items no bound proves refined."""
+    av = ctx.show.controller.avoidance
+    thr_d = ctx.thr_d
+    dt = np.diff(tc)
+    n = ctx.show.n
+    keys = pi * n + pj
+    ra = h[kk_, pi] - h[kk_, pj]
+    rb = h[kk_ + 1, pi] - h[kk_ + 1, pj]
+    da, db = _nrm(ra), _nrm(rb)
+    ta, tb, dtk = tc[kk_], tc[kk_ + 1], dt[kk_]
+    for dd, tk in ((da, ta), (db, tb)):
+        bad = dd < thr_d
+        if bad.any():
+            acc.log.add(keys[bad], dd[bad], tk[bad], dtk[bad])
+    chord = chord_closest_approach(ra, rb)
+    if av.enabled:
+        acc.closing = _closing(
+            acc.closing, chord, ctx.zone, ra, rb, hd[kk_, pi] - hd[kk_, pj],
+            hd[kk_ + 1, pi] - hd[kk_ + 1, pj], pi, pj, ta, tb,
+        )
+    acheap = anrm[kk_, pi] + anrm[kk_, pj]
+    vs = (0.5 * (speed[kk_, pi] + speed[kk_ + 1, pi]) + 0.5 * anrm[kk_, pi] * dtk
+          + 0.5 * (speed[kk_, pj] + speed[kk_ + 1, pj]) + 0.5 * anrm[kk_, pj] * dtk)
+    cand = np.flatnonzero((chord - acheap * (dtk * dtk) / 8.0 < thr_d)
+                          & (0.5 * (da + db) - 0.5 * vs * dtk < thr_d))
+    if len(cand):
+        _refine_candidates(ctx, acc, chord[cand], ta[cand], tb[cand], pi[cand], pj[cand])
+
+
+def _refine_candidates(
+    ctx: _Ctx, acc: _Acc, chord: np.ndarray, ta: np.ndarray, tb: np.ndarray, ui: np.ndarray,
+    uj: np.ndarray,
+) -> None:
+    """Items the cheap bounds left open: the pair's own acceleration bound, then refinement."""
+    arel = _nrm(deriv_bound(ctx.show.reference, 2, ta, tb, ui, uj))
+    dtk = tb - ta
+    und2 = chord - arel * (dtk * dtk) / 8.0 < ctx.thr_d
+    if und2.any():
+        ev, unp = _refine_pairs(
+            ctx.show, ta[und2], tb[und2], ui[und2], uj[und2], arel[und2], ctx.thr_d, acc.log,
+        )
+        acc.pair_evals += ev
+        acc.unproven_pairs += unp
+
+
+def _pairs_numpy(
+    ctx: _Ctx, acc: _Acc, tc: np.ndarray, h: np.ndarray, hd: np.ndarray, A: np.ndarray,
+    exhaustive: bool,
+) -> None:
+    """The pair checks of a chunk with a KD-tree per sample (or every pair: ``exhaustive``)."""
+    n = ctx.show.n
+    m = len(tc) - 1
+    speed = _nrm(hd)
+    anrm = _nrm(A) if m else np.zeros((0, n))
+    if exhaustive:
+        iu, ju = np.triu_indices(n, 1)
+        allp = np.stack([iu, ju], axis=1).astype(np.int64)
+        for k in range(m + 1):
+            acc.sample_min(*_split(_sample_min(h[k], allp), float(tc[k])))
+        if m:
+            kk_ = np.repeat(np.arange(m), len(iu))
+            _pair_items(ctx, acc, tc, h, hd, speed, anrm, kk_, np.tile(iu, m).astype(np.int64),
+                        np.tile(ju, m).astype(np.int64))
+        return
+    radius = _radii(ctx, tc, speed, anrm) if m else np.full(1, ctx.r_search)
+    pairs_at: list[np.ndarray] = []
+    for k in range(m + 1):
+        pr = close_pairs(h[k], float(radius[k]))
+        pairs_at.append(pr[:, 0] * n + pr[:, 1])
+        if len(pr):
+            acc.sample_min(*_split(_sample_min(h[k], pr), float(tc[k])))
+        elif acc.gmin[0] > ctx.r_search:
+            acc.sample_min(*_split(_sample_min(h[k]), float(tc[k])))
+    if not m:
+        return
+    nn2 = np.int64(n) * np.int64(n)
+    tagged = [np.int64(k) * nn2 + pairs_at[k + e] for k in range(m) for e in (0, 1)]
+    allk = np.unique(np.concatenate(tagged))
+    if len(allk):
+        kk_, keys = np.divmod(allk, nn2)
+        _pair_items(ctx, acc, tc, h, hd, speed, anrm, kk_, keys // n, keys % n)
+
+
+def _split(best: tuple[float, int, int], t: float) -> tuple[float, float, int, int]:
+    return best[0], t, best[1], best[2]
+
+
+class _Compiled:
+    """The compiled path's state: the reference's arrays, and the Verlet list of pairs (built
+    at positions ``p0`` with radius ``rv``) carried from chunk to chunk."""
+
+    def __init__(self, ctx: _Ctx) -> None:
+        from showctl.kernel.reference import CompiledSampler
+
+        sampler = CompiledSampler.of(ctx.show.reference)
+        if sampler is None:  # check_supported has refused anything else
+            raise TypeError("the compiled reference checks need keyframes and sinusoids")
+        self.sampler = sampler
+        self.ctx = ctx
+        coded = [c for c, chk in enumerate(ctx.checks) if chk.code >= 0]
+        self.coded = coded
+        self.other = [c for c, chk in enumerate(ctx.checks) if chk.code < 0]
+        self.codes = np.array([ctx.checks[c].code for c in coded], dtype=np.int64)
+        self.par = np.array([ctx.checks[c].par for c in coded], dtype=float).reshape(-1, 2)
+        self.thr = np.array([ctx.checks[c].limit + TOL for c in coded], dtype=float)
+        self.p0: np.ndarray | None = None
+        self.rv = 0.0
+        self.pi = np.zeros(0, np.int64)
+        self.pj = np.zeros(0, np.int64)
+        self.log_f = np.zeros((256, 3))
+        self.log_i = np.zeros((256, 2), np.int64)
+        self.cand_f = np.zeros((256, 3))
+        self.cand_i = np.zeros((256, 2), np.int64)
+        self.closing = np.array([0.0, np.nan])
+        self.closing_ij = np.array([-1, -1], np.int64)
+
+    def bounds(self, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m, n = len(tc) - 1, self.ctx.show.n
+        A, J = np.empty((m, n, 3)), np.empty((m, n, 3))
+        s = self.sampler
+        _fast.chunk_bounds(tc, s.kt, s.hold, s.off, s.mot, s.amp, A, J)
+        return A, J
+
+    def drones(self, acc: _Acc, tc: np.ndarray, h: np.ndarray, hd: np.ndarray,
+               hdd: np.ndarray, A: np.ndarray, J: np.ndarray) -> None:
+        ctx = self.ctx
+        c, (mp1, n) = len(self.coded), h.shape[:2]
+        q = np.empty((c, mp1, n))
+        bad = np.empty((c, mp1, n), dtype=bool)
+        und = np.empty((c, mp1 - 1, n), dtype=bool)
+        flags = np.zeros((c, 2), dtype=bool)
+        _fast.drone_checks(h, hd, hdd, A, J, np.diff(tc), self.codes, self.par, self.thr, q,
+                           bad, und, flags, acc.peaks)
+        for k, ci in enumerate(self.coded):
+            chk, w = ctx.checks[ci], acc.worst[ci]
+            if flags[k, 0]:
+                rows, cols = np.nonzero(bad[k])
+                w.add(cols, q[k][rows, cols], tc[rows])
+            if flags[k, 1]:
+                rows, cols = np.nonzero(und[k])
+                acc.refined += _refine_drone(
+                    ctx.show, chk, ctx.lift, tc[rows], tc[rows + 1], cols, A[rows, cols],
+                    J[rows, cols], w,
+                )
+        if self.other:
+            _drone_chunk(ctx, acc, tc, h, hd, hdd, A, J, self.other)
+
+    def pairs(self, acc: _Acc, tc: np.ndarray, h: np.ndarray, hd: np.ndarray,
+              A: np.ndarray) -> None:
+        ctx = self.ctx
+        m, n = len(tc) - 1, ctx.show.n
+        speed, anrm = np.empty((m + 1, n)), np.empty((m, n))
+        _fast.speeds_and_norms(hd, A, speed, anrm)
+        radius = _radii(ctx, tc, speed, anrm)
+        best = np.full(m + 1, np.inf)
+        best_ij = np.full((m + 1, 2), -1, np.int64)
+        scratch = np.empty((m + 1, 4))
+        skin = VERLET_SKIN * ctx.r_search
+        k = 0
+        while k < m:
+            s = (_fast.valid_until(h, self.p0, radius, self.rv, k) if self.p0 is not None
+                 else k)
+            if s < k + 2:  # rebuild at k, valid at k and k + 1
+                step = float(np.sqrt(np.max(np.sum((h[k + 1] - h[k]) ** 2, axis=1))))
+                self.rv = max(float(radius[k]), float(radius[k + 1]) + 2.0 * step) + skin
+                self.p0 = h[k].copy()
+                pr = close_pairs_fast(h[k], self.rv)
+                self.pi = np.ascontiguousarray(pr[:, 0])
+                self.pj = np.ascontiguousarray(pr[:, 1])
+                s = _fast.valid_until(h, self.p0, radius, self.rv, k)
+                if s < k + 2:  # rounding at the margin: widen and rebuild
+                    self.p0 = None
+                    skin *= 2.0
+                    continue
+            self._run(acc, tc, h, hd, speed, anrm, radius, k, s - 1, best, best_ij, scratch)
+            k = s - 1
+        for k in range(m + 1):
+            if best_ij[k, 0] >= 0:
+                acc.sample_min(float(best[k]), float(tc[k]), int(best_ij[k, 0]),
+                               int(best_ij[k, 1]))
+            elif n > 1 and acc.gmin[0] > ctx.r_search:
+                acc.sample_min(*_split(_sample_min(h[k]), float(tc[k])))
+
+    def _run(self, acc: _Acc, tc: np.ndarray, h: np.ndarray, hd: np.ndarray,
+             speed: np.ndarray, anrm: np.ndarray, radius: np.ndarray, k0: int, k1: int,
+             best: np.ndarray, best_ij: np.ndarray, scratch: np.ndarray) -> None:
+        ctx = self.ctx
+        av = ctx.show.controller.avoidance
+        while True:
+            keep = (best.copy(), best_ij.copy(), self.closing.copy(), self.closing_ij.copy())
+            nlog, ncand = _fast.pair_run(
+                h, hd, speed, anrm, tc, radius, k0, k1, self.pi, self.pj, ctx.thr_d,
+                ctx.zone, av.enabled, TIE, best, best_ij, self.closing, self.closing_ij,
+                scratch, self.log_f, self.log_i, self.cand_f, self.cand_i,
+            )
+            if nlog <= len(self.log_f) and ncand <= len(self.cand_f):
+                break
+            best[:], best_ij[:], self.closing[:], self.closing_ij[:] = keep
+            if nlog > len(self.log_f):
+                self.log_f = np.zeros((2 * nlog, 3))
+                self.log_i = np.zeros((2 * nlog, 2), np.int64)
+            if ncand > len(self.cand_f):
+                self.cand_f = np.zeros((2 * ncand, 3))
+                self.cand_i = np.zeros((2 * ncand, 2), np.int64)
+        n = ctx.show.n
+        if nlog:
+            lf, li = self.log_f[:nlog], self.log_i[:nlog]
+            acc.log.add(li[:, 0] * n + li[:, 1], lf[:, 0].copy(), lf[:, 1].copy(),
+                        lf[:, 2].copy())
+        if ncand:
+            cf, ci = self.cand_f[:ncand], self.cand_i[:ncand]
+            _refine_candidates(ctx, acc, cf[:, 0].copy(), cf[:, 1].copy(), cf[:, 2].copy(),
+                               ci[:, 0].copy(), ci[:, 1].copy())
+        acc.closing = (float(self.closing[0]), float(self.closing[1]),
+                       int(self.closing_ij[0]), int(self.closing_ij[1]))
 
 
 # --------------------------------------------------------------------------- the checks
 
 
-def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
+def reference_checks(
+    show: Show, *, dt_s: float = DT_S, exhaustive: bool = False
+) -> PreflightReport:
     """Check the flown reference of a show: separation, speeds, accelerations, heights, fence.
 
     Parameters
@@ -461,6 +833,11 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
     dt_s
         Sampling step, s. The result does not depend on it except for speed (the bounds make the
         checks exact to ``TOL`` whatever the step); a coarser step refines more.
+    exhaustive
+        Examine every pair on every interval (``O(N^2)`` per sample, numpy): the reference the
+        tests hold the pair search to. Otherwise the compiled path runs when the kernel is
+        numba (``SHOWCTL_KERNEL``), else numpy with a KD-tree per sample; all three report the
+        same findings.
 
     Returns
     -------
@@ -479,123 +856,56 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
     lift = np.array([0.0, 0.0, float(show.altitude_m)])
     tgrid = _time_grid(show, dt_s)
     checks = _drone_checks(show)
-    worst = [_Worst.empty(n) for _ in checks]
-    thr_d = s.min_distance_m - TOL
     zone = av.d + 2.0 * s.formation_tolerance_m if av.enabled else 0.0
-    r_search = max(s.min_distance_m, zone)
-    log = _PairLog([], [], [], [])
-    gmin = (np.inf, np.nan, -1, -1)  # sampled min distance, t, i, j
-    closing = (0.0, np.nan, -1, -1)  # largest closing speed within the zone
-    peaks = {"h": 0.0, "v": 0.0, "a": 0.0, "zmax": -np.inf, "zmin": np.inf}
-    refined = 0
-    unproven_pairs = 0
-    pair_evals = 0
+    ctx = _Ctx(show, checks, lift, s.min_distance_m - TOL, zone, max(s.min_distance_m, zone))
+    acc = _Acc([_Worst.empty(n) for _ in checks], _PairLog([], [], [], []))
+    fast = _Compiled(ctx) if use_numba() and not exhaustive else None
     nt = len(tgrid)
     c0 = 0
     while c0 < nt - 1 or (nt == 1 and c0 == 0):
         c1 = min(c0 + CHUNK, nt - 1)
-        tc = tgrid[c0 : c1 + 1]
-        h, hd, hdd = ref.sample(tc)
-        h = h + lift
+        tc = np.ascontiguousarray(tgrid[c0 : c1 + 1])
         m = len(tc) - 1
-        peaks["h"] = max(peaks["h"], float(_nxy(hd).max()))
-        peaks["v"] = max(peaks["v"], float(np.abs(hd[..., 2]).max()))
-        peaks["a"] = max(peaks["a"], float(_nrm(hdd).max()))
-        peaks["zmax"] = max(peaks["zmax"], float(h[..., 2].max()))
-        peaks["zmin"] = min(peaks["zmin"], float(h[..., 2].min()))
-        # sampled violations of the per-drone checks (every sample of the chunk)
-        for chk, w in zip(checks, worst, strict=True):
-            q = chk.q(h, hd, hdd)
-            bad = q > chk.limit + TOL
-            if bad.any():
-                rows, cols = np.nonzero(bad)
-                w.add(cols, q[rows, cols], tc[rows])
+        if fast is not None:
+            h, hd, hdd = fast.sampler.sample(tc)
+            h += lift
+            A, J = fast.bounds(tc)
+            fast.drones(acc, tc, h, hd, hdd, A, J)
+            if m and n > 1:
+                fast.pairs(acc, tc, h, hd, A)
+            elif n > 1:
+                acc.sample_min(*_split(_sample_min(h[0]), float(tc[0])))
+        else:
+            h, hd, hdd = ref.sample(tc)
+            h = h + lift
+            acc.peaks = np.maximum(acc.peaks, [float(_nxy(hd).max()),
+                                               float(np.abs(hd[..., 2]).max()),
+                                               float(_nrm(hdd).max()), float(h[..., 2].max()),
+                                               -np.inf])
+            acc.peaks[4] = min(acc.peaks[4], float(h[..., 2].min()))
+            A = J = np.zeros((m, n, 3))
+            if m:
+                ta, tb = np.repeat(tc[:-1], n), np.repeat(tc[1:], n)
+                di = np.tile(np.arange(n), m)
+                A = deriv_bound(ref, 2, ta, tb, di).reshape(m, n, 3)
+                J = deriv_bound(ref, 3, ta, tb, di).reshape(m, n, 3)
+            _drone_chunk(ctx, acc, tc, h, hd, hdd, A, J, list(range(len(checks))))
+            if n > 1:
+                _pairs_numpy(ctx, acc, tc, h, hd, A, exhaustive)
         if m == 0:
             break
-        dt = np.diff(tc)  # (M,)
-        ta = np.repeat(tc[:-1], n)
-        tb = np.repeat(tc[1:], n)
-        di = np.tile(np.arange(n), m)
-        A = deriv_bound(ref, 2, ta, tb, di).reshape(m, n, 3)
-        J = deriv_bound(ref, 3, ta, tb, di).reshape(m, n, 3)
-        ea = (h[:-1], hd[:-1])
-        eb = (h[1:], hd[1:])
-        for chk, w in zip(checks, worst, strict=True):
-            q = chk.q(h, hd, hdd)
-            thr = chk.limit + TOL
-            ub = chk.ub(q[:-1], q[1:], ea, eb, A, J, dt[:, None])
-            und = (ub > thr) & (q[:-1] <= thr) & (q[1:] <= thr)
-            if und.any():
-                rows, cols = np.nonzero(und)
-                refined += _refine_drone(
-                    show, chk, lift, tc[rows], tc[rows + 1], cols, A[rows, cols],
-                    J[rows, cols], w,
-                )
-        # ---- pairs
-        speed = _nrm(hd)  # (M+1, N)
-        vsup = (np.maximum(speed[:-1], speed[1:]) + 0.5 * _nrm(A) * dt[:, None]).max(axis=1)
-        reach = vsup * dt  # (M,) how much any pair can close in half an interval (2 V dt / 2)
-        reach_at = np.zeros(m + 1)
-        reach_at[:-1] = reach
-        reach_at[1:] = np.maximum(reach_at[1:], reach)
-        pairs_at: list[np.ndarray] = []
-        for k in range(m + 1):
-            pr = close_pairs_fast(h[k], r_search + reach_at[k])  # compiled cells, same pairs
-            pairs_at.append(pr[:, 0] * n + pr[:, 1])
-            # the sampled minimum distance: from the pairs found, else a nearest-neighbour query
-            if len(pr):
-                dd = pair_distances(h[k], pr)
-                kk = int(np.argmin(dd))
-                if dd[kk] < gmin[0]:
-                    gmin = (float(dd[kk]), float(tc[k]), int(pr[kk, 0]), int(pr[kk, 1]))
-            elif n > 1 and gmin[0] > r_search:
-                closest = min_pair_distance(h[k])
-                if closest is not None and closest.distance_m < gmin[0]:
-                    gmin = (closest.distance_m, float(tc[k]), closest.i, closest.j)
-        # every (interval, pair) candidate of the chunk at once: pairs near either end
-        nn2 = np.int64(n) * np.int64(n)
-        tagged = [np.int64(k) * nn2 + pairs_at[k + e] for k in range(m) for e in (0, 1)]
-        allk = np.unique(np.concatenate(tagged)) if tagged else np.zeros(0, np.int64)
-        if len(allk):
-            kk_, keys = np.divmod(allk, nn2)
-            pi, pj = keys // n, keys % n
-            ra = h[kk_, pi] - h[kk_, pj]
-            rb = h[kk_ + 1, pi] - h[kk_ + 1, pj]
-            da, db = _nrm(ra), _nrm(rb)
-            ta, tb, dtk = tc[kk_], tc[kk_ + 1], dt[kk_]
-            for dd, tk in ((da, ta), (db, tb)):
-                bad = dd < thr_d
-                if bad.any():
-                    log.add(keys[bad], dd[bad], tk[bad], dtk[bad])
-            chord = chord_closest_approach(ra, rb)
-            if av.enabled:
-                closing = _closing(
-                    closing, chord, zone, ra, rb, hd[kk_, pi] - hd[kk_, pj],
-                    hd[kk_ + 1, pi] - hd[kk_ + 1, pj], pi, pj, ta, tb,
-                )
-            acheap = _nrm(A[kk_, pi]) + _nrm(A[kk_, pj])
-            cand = np.flatnonzero(chord - acheap * dtk**2 / 8.0 < thr_d)
-            if len(cand):
-                ui, uj = pi[cand], pj[cand]
-                arel = _nrm(deriv_bound(ref, 2, ta[cand], tb[cand], ui, uj))
-                und2 = chord[cand] - arel * dtk[cand] ** 2 / 8.0 < thr_d
-                if und2.any():
-                    ev, unp = _refine_pairs(
-                        show, ta[cand][und2], tb[cand][und2], ui[und2], uj[und2], arel[und2],
-                        thr_d, log,
-                    )
-                    pair_evals += ev
-                    unproven_pairs += unp
         c0 = c1
     report = PreflightReport(show=show.path)
     run: list[CheckId] = ["min_distance", *(c.name for c in checks)]
     report.checks = list(dict.fromkeys(run))
-    report.findings += _pair_findings(show, log, thr_d)
-    for chk, w in zip(checks, worst, strict=True):
+    report.findings += _pair_findings(show, acc.log, ctx.thr_d)
+    for chk, w in zip(checks, acc.worst, strict=True):
         report.findings += _drone_findings(show, chk, w, lift, dt_s)
+    gmin, closing = acc.gmin, acc.closing
     if av.enabled:
         report.checks += ["avoidance_room", "closing_speed"]
-        report.findings += _avoidance_findings(show, gmin, closing, log)
+        report.findings += _avoidance_findings(show, gmin, closing, acc.log)
+    pk = acc.peaks
     report.figures.update(
         {
             "samples": int(nt),
@@ -603,16 +913,17 @@ def reference_checks(show: Show, *, dt_s: float = DT_S) -> PreflightReport:
             "min_distance_m": gmin[0] if n > 1 else None,
             "min_distance_t_s": gmin[1] if n > 1 else None,
             "min_distance_drones": [gmin[2] + 1, gmin[3] + 1] if n > 1 else [],
-            "max_horizontal_speed_m_s": peaks["h"],
-            "max_vertical_speed_m_s": peaks["v"],
-            "max_accel_m_s2": peaks["a"],
-            "max_altitude_m": peaks["zmax"],
-            "min_altitude_m": peaks["zmin"],
+            "max_horizontal_speed_m_s": float(pk[0]),
+            "max_vertical_speed_m_s": float(pk[1]),
+            "max_accel_m_s2": float(pk[2]),
+            "max_altitude_m": float(pk[3]),
+            "min_altitude_m": float(pk[4]),
             "max_closing_speed_m_s": closing[0] if av.enabled else None,
-            "refined_samples": int(refined),
-            "refined_pair_samples": int(pair_evals),
-            "unproven_pair_intervals": int(unproven_pairs),
+            "refined_samples": int(acc.refined),
+            "refined_pair_samples": int(acc.pair_evals),
+            "unproven_pair_intervals": int(acc.unproven_pairs),
             "static_wall_s": time.perf_counter() - t_wall,
+            "static_path": "exhaustive" if exhaustive else ("compiled" if fast else "numpy"),
         }
     )
     return report
@@ -626,12 +937,20 @@ def _pair_findings(show: Show, log: _PairLog, thr: float) -> list[Finding]:
     dist = np.concatenate(log.dist)
     tt = np.concatenate(log.t)
     hh = np.concatenate(log.h)
+    # per pair: the smallest distance; within TIE the earliest, then the widest interval
     order = np.lexsort((dist, keys))
     keys, dist, tt, hh = keys[order], dist[order], tt[order], hh[order]
     first = np.r_[True, keys[1:] != keys[:-1]]
+    low = np.repeat(dist[first], np.diff(np.r_[np.flatnonzero(first), len(keys)]))
+    near = dist <= low + TIE * np.maximum(1.0, np.abs(low))
+    tmin_all = np.minimum.reduceat(tt, np.flatnonzero(first))
+    tmax_all = np.maximum.reduceat(tt, np.flatnonzero(first))
+    keys, dist, tt, hh = keys[near], dist[near], tt[near], hh[near]
+    order = np.lexsort((-hh, tt, keys))
+    keys, dist, tt, hh = keys[order], dist[order], tt[order], hh[order]
+    first = np.r_[True, keys[1:] != keys[:-1]]
     starts = np.flatnonzero(first)
-    tmin = np.minimum.reduceat(tt, starts)
-    tmax = np.maximum.reduceat(tt, starts)
+    tmin, tmax = tmin_all, tmax_all
     out: list[Finding] = []
     ref = show.reference
     limit = show.safety.min_distance_m
@@ -683,7 +1002,7 @@ def _drone_findings(
     out: list[Finding] = []
     for tkey in sorted(groups):
         ks = groups[tkey]
-        kw = max(ks, key=lambda k: float(w.q[bad[k]]))
+        kw = ks[_first_max(w.q[bad[np.array(ks)]])]
         dd = int(bad[kw])
         q0, t0 = float(w.q[dd]), float(w.t[dd])
         hk, hdk = h[kw], hd[kw]
