@@ -64,6 +64,14 @@ BIAS_TAU_S = 0.2
 estimated velocity, and where that estimate drifts from the rate of its reported position (PX4
 SIH's estimator walk, recorded) the streamed velocity adds the difference, so the vehicle's true
 velocity is the commanded one."""
+TRIM_MAX_SPEED_M_S = 0.2
+"""The trim integrates only while the commanded speed has stayed below this, m/s ..."""
+TRIM_QUIET_S = 1.0
+"""... for this long, s; otherwise it decays with its own integral time (conditional
+integration). The trim is for the offset a vehicle settles at while holding (PX4's ``b / kp``);
+integrated during a transition it stores the lag model's transient error and releases it as an
+overshoot after the stop (measured on the 25-drone grid show: 1.05 m final formation error with
+an always-on trim, 0.5 m with this gate, the estimator walk switched off or not)."""
 MAX_AGE_PREDICTION_S = 0.5
 """Telemetry ages are compensated up to this (older states are stale: predicted elsewhere), s."""
 
@@ -125,6 +133,42 @@ def clip_velocity(v_m_s: FloatArray, limits: LimitParams) -> FloatArray:
     return out
 
 
+class VelocityBias:
+    """Each vehicle's velocity-estimate bias: reported velocity minus the rate of the reported
+    position between two distinct samples, low-passed over ``tau_s`` (m/s, the frame of the
+    inputs). A vehicle flies on its estimated velocity, so a velocity setpoint plus this bias
+    moves it as asked (PX4 SIH's estimator walk, recorded). Samples are told apart by their
+    time, so a repeated sample or a late loop tick does not corrupt the rate.
+    """
+
+    def __init__(self, n: int, tau_s: float = BIAS_TAU_S) -> None:
+        self.tau_s = float(tau_s)
+        self.bias_m_s = np.zeros((n, 3))
+        self._p = np.full((n, 3), np.nan)
+        self._t = np.full(n, np.nan)
+
+    def update(self, pos_m: FloatArray, vel_m_s: FloatArray, sample_t_s: FloatArray,
+               ok: BoolArray) -> FloatArray:
+        """Take the ``(N, 3)`` positions and velocities sampled at ``sample_t_s`` ``(N,)`` (s,
+        any clock) of the ``ok`` drones; returns the ``(N, 3)`` bias (zero where never known)."""
+        dt = sample_t_s - self._t
+        new = ok & np.isfinite(pos_m).all(axis=1) & np.isfinite(vel_m_s).all(axis=1)
+        fresh = new & np.isfinite(dt) & (dt > 1e-4) & np.isfinite(self._p).all(axis=1)
+        if fresh.any() and self.tau_s > 0:
+            d = dt[fresh]
+            rate = (pos_m[fresh] - self._p[fresh]) / d[:, None]
+            k = (1.0 - np.exp(-d / self.tau_s))[:, None]
+            b = self.bias_m_s[fresh]
+            self.bias_m_s[fresh] = b + (vel_m_s[fresh] - rate - b) * k
+        moved = new & ~(np.isfinite(dt) & (dt <= 1e-4))
+        self._p[moved] = pos_m[moved]
+        self._t[moved] = sample_t_s[moved]
+        self.bias_m_s[~ok] = 0.0
+        self._p[~ok] = np.nan
+        self._t[~ok] = np.nan
+        return self.bias_m_s
+
+
 class CommandedState:
     """The per-drone commanded state and its Smith predictor (see the module docstring).
 
@@ -146,7 +190,11 @@ class CommandedState:
     trim_tau_s
         ``(N,)`` (or one) integral time of the trim, s (0: none; the autopilot's
         ``position_trim_s``): the streamed position is corrected by the integral of the mismatch,
-        so a vehicle that settles off its setpoint is brought onto the commanded state.
+        so a vehicle that settles off its setpoint is brought onto the commanded state. It
+        integrates only while the commanded state holds (slower than ``trim_max_speed_m_s`` for
+        ``trim_quiet_s``) and decays with the same time while it moves.
+    trim_max_speed_m_s, trim_quiet_s
+        See :data:`TRIM_MAX_SPEED_M_S` and :data:`TRIM_QUIET_S`.
     bias_tau_s
         Low-pass time constant of the velocity-estimate bias estimate, s (0: none).
     resync_m, resync_to_m
@@ -180,6 +228,8 @@ class CommandedState:
         mismatch_tau_s: float = MISMATCH_TAU_S,
         trim_tau_s: float | FloatArray = 0.0,
         bias_tau_s: float = BIAS_TAU_S,
+        trim_max_speed_m_s: float = TRIM_MAX_SPEED_M_S,
+        trim_quiet_s: float = TRIM_QUIET_S,
     ) -> None:
         if not 0.0 <= resync_to_m < resync_m:
             raise ValueError(f"expected 0 <= resync_to_m < resync_m, got {resync_to_m}, "
@@ -207,6 +257,10 @@ class CommandedState:
         self.trim_tau_s = np.broadcast_to(np.asarray(trim_tau_s, dtype=float), (self.n,)).copy()
         self.trim_m = np.zeros((self.n, 3))
         """``(N, 3)`` the trim added to the streamed position (``|trim| <= resync_to_m``), m."""
+        self.trim_max_speed_m_s = float(trim_max_speed_m_s)
+        self.trim_quiet_s = float(trim_quiet_s)
+        self.quiet_s = np.zeros(self.n)
+        """``(N,)`` how long each commanded speed has stayed below ``trim_max_speed_m_s``, s."""
         self.resyncs = np.zeros(self.n, dtype=np.int64)
         self.max_mismatch_m = 0.0
         depth = int(self.delay_ticks.max(initial=0)) + 1
@@ -277,7 +331,13 @@ class CommandedState:
         k = 1.0 - math.exp(-self.dt_s / self.mismatch_tau_s) if self.mismatch_tau_s > 0 else 1.0
         fm = self.filtered_mismatch_m
         self.filtered_mismatch_m = np.where(act[:, None], fm + (gap - fm) * k, 0.0)
-        on = self.trim_tau_s > 0
+        slow = np.linalg.norm(self.vel_m_s, axis=1) < self.trim_max_speed_m_s
+        self.quiet_s = np.where(act & slow, self.quiet_s + self.dt_s, 0.0)
+        on = (self.trim_tau_s > 0) & (self.quiet_s >= self.trim_quiet_s)
+        moving = act & (self.trim_tau_s > 0) & ~on
+        if moving.any():  # released while moving: it must not carry a transient into a hold
+            tau = self.trim_tau_s[moving]
+            self.trim_m[moving] *= np.exp(-self.dt_s / tau)[:, None]
         if on.any():  # integral of the mismatch, bounded (a stuck vehicle re-syncs)
             rate = np.where(on, self.dt_s / np.where(on, self.trim_tau_s, 1.0), 0.0)
             trim = self.trim_m - gap * rate[:, None]

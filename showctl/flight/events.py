@@ -194,6 +194,26 @@ class StartReached(Event):
 
 
 @dataclass(frozen=True)
+class StartNotSettled(Event):
+    """Vehicles still farther than ``tolerance_m`` from their start positions after
+    ``timeout_s`` of settling; the show starts with them, as they are within ``allowance_m``
+    (``errors_m``: each one's distance, m)."""
+
+    level: ClassVar[int] = logging.WARNING
+    drones: tuple[int, ...]
+    errors_m: tuple[float, ...]
+    tolerance_m: float
+    allowance_m: float
+    timeout_s: float
+
+    def text(self) -> str:
+        pairs = zip(self.drones, self.errors_m, strict=True)
+        off = ", ".join(f"drone {d} {e:.2f} m" for d, e in pairs)
+        return (f"not settled within {self.tolerance_m:g} m of the start after "
+                f"{self.timeout_s:g} s: {off}; starting (within {self.allowance_m:g} m)")
+
+
+@dataclass(frozen=True)
 class ShowStarted(Event):
     """The show clock started."""
 

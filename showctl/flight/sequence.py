@@ -45,6 +45,7 @@ from showctl.flight import placement
 from showctl.flight.commanded import (
     CommandedState,
     FullStateSender,
+    VelocityBias,
     response_lags_s,
     trim_times_s,
 )
@@ -124,8 +125,21 @@ LAND_RETRY_S = 1.0
 PROGRESS_EVERY_S = 3.0
 LANDING_NOTE_EVERY_S = 5.0
 POSITION_NOTE_EVERY_S = 5.0
-MAX_SETTLE_SPEED_M_S = 0.5
-"""A vehicle holds its start position when slower than this, m/s."""
+MAX_SETTLE_SPEED_M_S = 0.25
+"""A vehicle holds its start position when slower than this (its velocity corrected by its
+estimate's bias), m/s: within ``start_tolerance_m`` the steering asks for at most 0.15 m/s."""
+START_TOLERANCE_M = 0.15
+"""The show starts when every vehicle is this close to its start position, m. The show's
+first row inherits the start error, so it matches what the vehicles hold and the tracking
+figures: the fitted ArduCopter flavour holds within a few cm; PX4 SIH, whose estimator walk
+(0.22 m/s) leaves a velocity-steered vehicle ``b / 0.8`` = 0.3 m off, holds within about 0.1 m
+once that bias is measured and added to the steering (:class:`VelocityBias`); full-state
+tracking on both is 0.3-0.45 m at 3 m/s and below 0.2 m while holding."""
+SETTLE_TIMEOUT_S = 10.0
+"""Once every vehicle is up, it has this long to settle within ``start_tolerance_m``, s ..."""
+START_ALLOWANCE_M = 0.6
+"""... after which the show starts with those within this (``start_not_settled``, a warning)
+and aborts (holds and lands) if any is farther, m."""
 TAKEOFF_DONE_BELOW_M = 0.5
 """A commanded takeoff is over within this of the start height, m."""
 STATUS_EVERY_S = 0.1
@@ -163,7 +177,7 @@ class FlyConfig:
     command_timeout_s, command_retries
         Acknowledged commands: seconds per attempt and re-sends.
     start_tolerance_m
-        A vehicle holds its start position within this, m.
+        A vehicle holds its start position within this, m (see :data:`START_TOLERANCE_M`).
     anchoring
         Anchor the formation to the show's absolute reference (default on for fly, so the
         formation stands where the audience is; None: as the show file says).
@@ -187,7 +201,7 @@ class FlyConfig:
     arm_retry_s: float = 3.0
     command_timeout_s: float = 1.0
     command_retries: int = 3
-    start_tolerance_m: float = 0.6
+    start_tolerance_m: float = START_TOLERANCE_M
     anchoring: bool | None = True
     confirm: Callable[[str], bool] | None = None
     ignore_checks: tuple[str, ...] = ()
@@ -331,6 +345,12 @@ class Flight:
         self.n_waves = 0
         self.wave = 0
         self.stream_since = np.full(self.n, math.inf)
+        self.steer_bias = VelocityBias(self.n)
+        """The vehicles' velocity-estimate bias, measured while they climb and hold."""
+        self.settle_deadline = math.inf
+        """When the vehicles must have settled on their start positions (clock s)."""
+        self.settle_relaxed = False
+        """The settle time ran out: the show starts with vehicles within START_ALLOWANCE_M."""
         self.takeoff_deadline = math.inf
         self.last_progress = -math.inf
         self.hold_level = 0
@@ -656,8 +676,9 @@ class Flight:
         cfg = self.cfg
         dist = np.linalg.norm(pos - self.start_m, axis=1)
         speed = np.linalg.norm(vel, axis=1)
-        at_start = ((dist < cfg.start_tolerance_m) & (speed < MAX_SETTLE_SPEED_M_S)).tolist()
-        off_start = (dist > 2 * cfg.start_tolerance_m).tolist()
+        tol = START_ALLOWANCE_M if self.settle_relaxed else cfg.start_tolerance_m
+        at_start = ((dist < tol) & (speed < MAX_SETTLE_SPEED_M_S)).tolist()
+        off_start = (dist > 2 * tol).tolist()
         reached = (pos[:, 2] >= self.start_m[:, 2] - TAKEOFF_DONE_BELOW_M).tolist()
         agl = np.nan_to_num(pos[:, 2] - self.ground_z, nan=0.0).tolist()
         ages = age.tolist()
@@ -784,6 +805,9 @@ class Flight:
         self.stream_since = np.full(self.n, math.inf)
         self.takeoff_deadline = now + self.cfg.ready_timeout_s
         self.last_progress = -math.inf
+        self.steer_bias = VelocityBias(self.n)
+        self.settle_deadline = math.inf
+        self.settle_relaxed = False
 
     def _takeoff_tick(self, now: float) -> None:
         cfg = self.cfg
@@ -797,6 +821,9 @@ class Flight:
             raise SafetyError(f"not ready within {cfg.ready_timeout_s:g} s: " + ", ".join(waiting))
         pos, vel = self.hold_backend.states()
         age = self.hold_backend.age_s
+        up = (phase == Phase.CLIMB) | (phase == Phase.READY)
+        bias = self.steer_bias.update(pos, vel, now - age, up & (age <= cfg.stale_s))
+        self._settle_bound(now, pos)
         # wave gating: a wave may start when every earlier-wave drone is above nav altitude
         in_wave = self.waves == self.wave
         if self.wave < self.n_waves and (phase[in_wave] >= Phase.CLIMB).all():
@@ -807,7 +834,8 @@ class Flight:
                 self.wave += 1
         stream_s = np.where(np.isfinite(self.stream_since), now - self.stream_since, 0.0)
         obs = self._observations(
-            Stage.TAKEOFF, pos, vel, age, wave_open=self.waves <= self.wave, stream_s=stream_s
+            Stage.TAKEOFF, pos, vel - bias, age, wave_open=self.waves <= self.wave,
+            stream_s=stream_s,
         )
         actions = self._step_all(obs, "takeoff")
         if (self.phase == Phase.LOST).all():
@@ -826,6 +854,7 @@ class Flight:
             climb_speed_m_s=min(cfg.climb_speed_m_s, lim.climb_speed_m_s),
             max_horizontal_speed_m_s=lim.max_horizontal_speed_m_s,
             min_nav_altitude_m=float(self.show.safety.min_nav_altitude_m),
+            bias_m_s=np.where(steer[:, None], bias, 0.0),
         )
         sp.vel_enu_m_s[zero] = 0.0
         self.hold_backend.enabled = zero | steer
@@ -838,6 +867,32 @@ class Flight:
                 if (self.phase == p).any()
             )
             self._emit(ev.PhaseCounts(counts))
+
+    def _settle_bound(self, now: float, pos: FloatArray) -> None:
+        """The bounded wait for the start positions: :data:`SETTLE_TIMEOUT_S` from when every
+        vehicle is up (climbing to or holding its start); then the show starts with the ones
+        within :data:`START_ALLOWANCE_M` (a ``start_not_settled`` warning), and a vehicle
+        farther than that aborts the flight (hold, land)."""
+        phase = self.phase
+        alive = phase != Phase.LOST
+        if not math.isfinite(self.settle_deadline):
+            if alive.any() and (phase[alive] >= Phase.CLIMB).all():
+                self.settle_deadline = now + SETTLE_TIMEOUT_S
+            return
+        if self.settle_relaxed or now < self.settle_deadline or self._takeoff_done():
+            return
+        waiting = np.flatnonzero(alive & (phase != Phase.READY))
+        dist = np.linalg.norm(pos - self.start_m, axis=1)
+        far = [int(k) for k in waiting if not dist[k] < START_ALLOWANCE_M]
+        if far:
+            raise SafetyError(
+                f"not at the start position within {SETTLE_TIMEOUT_S:g} s: "
+                + ", ".join(f"{self._vehicle(k).name()} {dist[k]:.2f} m off" for k in far[:10])
+            )
+        self.settle_relaxed = True
+        self._emit(ev.StartNotSettled(
+            tuple(int(k) + 1 for k in waiting), tuple(round(float(dist[k]), 3) for k in waiting),
+            float(self.cfg.start_tolerance_m), START_ALLOWANCE_M, SETTLE_TIMEOUT_S))
 
     def _takeoff_done(self) -> bool:
         return bool(np.isin(self.phase, (Phase.READY, Phase.LOST)).all())
@@ -908,6 +963,7 @@ class Flight:
         hold = self._mask(actions, Action.HOLD)
         assert self.controller is not None
         self.backend.enabled = fly | hold
+        cmd_pos: FloatArray | None = None
         if self.commanded is not None and self.full_state is not None:
             fs = full_state_setpoints(
                 self.commanded,
@@ -926,6 +982,7 @@ class Flight:
             if fs.rgb is not None:
                 self.backend.send_leds(np.asarray(fs.rgb))
             sp = Setpoints(fs.accel_enu_m_s2, fs.cmd_vel_enu_m_s, fs.rgb)
+            cmd_pos = fs.cmd_pos_enu_m
         else:
             sp = show_setpoints(
                 self.controller,
@@ -939,13 +996,14 @@ class Flight:
                 stale=hold,
             )
             self.backend.send(sp)
-        self._log(t, sp, pos, vel, age)
+        self._log(t, sp, pos, vel, age, cmd_pos)
         live = self.phase == Phase.SHOW
         if live.any():
             self.max_position_age_s = max(self.max_position_age_s, float(age[live].max()))
 
     def _log(
-        self, t: float, sp: Setpoints, pos: FloatArray, vel: FloatArray, age: FloatArray
+        self, t: float, sp: Setpoints, pos: FloatArray, vel: FloatArray, age: FloatArray,
+        cmd_pos: FloatArray | None = None,
     ) -> None:
         h = np.asarray(self.show.reference.h(t), dtype=np.float64) + self.lift
         rgb = (
@@ -955,7 +1013,8 @@ class Flight:
         )
         self.last_rgb = rgb if sp.rgb is not None else None
         self.log.append(
-            LogRow(t, sp.vel_enu_m_s, sp.accel_enu_m_s2, pos, vel, h, age, self.phase.copy(), rgb)
+            LogRow(t, sp.vel_enu_m_s, sp.accel_enu_m_s2, pos, vel, h, age, self.phase.copy(), rgb,
+                   cmd_pos)
         )
 
     def _status_tick(self, now: float, clock: TickClock) -> None:

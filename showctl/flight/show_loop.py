@@ -135,7 +135,8 @@ def full_state_setpoints(
     pos_m, vel_m_s
         ``(N, 3)`` measured positions (lifted; stale rows predicted) and velocities.
     age_s
-        ``(N,)`` telemetry age of each position, s (compensated up to 0.5 s).
+        ``(N,)`` telemetry age of each position, s (compensated up to 0.5 s; with ``method:
+        barrier`` the measured states' filter predicts each one to now by its age itself).
     active, stale
         ``(N,)`` drones in consensus / told to stop (they get a zero velocity).
     """
@@ -143,7 +144,9 @@ def full_state_setpoints(
     law_p, law_v, resynced = commanded.sync(x, vel_m_s, active)
     sp = show_setpoints(controller, show, t_s, law_p, law_v, dt_s, lift_m=lift_m,
                         active=active, stale=stale)
-    acc = commanded.advance(sp.accel_enu_m_s2, x, vel_m_s, lift_m)
+    if commanded.filter is not None:  # the barrier predicts each measured state by its age
+        commanded.filter.age_s = np.where(stale, 0.0, np.nan_to_num(age_s, nan=np.inf))
+    acc = commanded.advance(sp.accel_enu_m_s2, pos_m, vel_m_s, lift_m)
     pos_s, vel_s = commanded.lead(acc)
     live = commanded.live
     return FullStateSetpoints(
@@ -167,12 +170,17 @@ def steer_setpoints(
     climb_speed_m_s: float,
     max_horizontal_speed_m_s: float,
     min_nav_altitude_m: float,
+    bias_m_s: FloatArray | None = None,
 ) -> Setpoints:
     """Velocity setpoints steering ``(N, 3)`` positions to ``targets_m`` (show frame, lifted).
 
     ``climbing`` drones lower than ``min_nav_altitude_m`` above ``ground_z_m`` get no sideways
     motion; the vertical speed is capped at ``climb_speed_m_s``, the horizontal one at
-    ``min(2 m/s, max_horizontal_speed_m_s)``. Unknown positions give zero.
+    ``min(2 m/s, max_horizontal_speed_m_s)``. Unknown positions give zero. ``bias_m_s``
+    ``(N, 3)``: each vehicle's velocity-estimate bias
+    (:class:`~showctl.flight.commanded.VelocityBias`), added so that a vehicle flying on a biased
+    estimate still settles on its start (without it PX4 SIH holds ``b / 0.8`` off: 0.3 m for its
+    0.22 m/s walk).
     """
     n = len(pos_m)
     err = targets_m - pos_m
@@ -184,4 +192,6 @@ def steer_setpoints(
     low = (pos_m[:, 2] - ground_z_m) < min_nav_altitude_m
     v[low & climbing, :2] = 0.0  # no sideways motion close to the ground while climbing
     v[:, 2] = np.clip(CLIMB_GAIN_1_S * err[:, 2], -climb_speed_m_s, climb_speed_m_s)
+    if bias_m_s is not None:
+        v = v + np.nan_to_num(bias_m_s)
     return Setpoints(np.zeros((n, 3)), np.nan_to_num(v), None)

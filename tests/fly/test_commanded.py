@@ -252,13 +252,54 @@ def test_a_wrong_lag_model_still_tracks_within_half_a_metre(true_lag_s, model_la
 
 def test_a_vehicle_settling_off_its_setpoint_is_trimmed_onto_it():
     # PX4's velocity-estimate bias leaves the vehicle b / kp behind its setpoint (0.2 m for a
-    # 0.25 m/s bias): the ground's trim, not the vehicle, removes it
+    # 0.25 m/s bias): the ground's trim, not the vehicle, removes it. It integrates only while
+    # holding, so after the last transition it and the law's mismatch path share the offset
+    # for a while (0.055 m left 6 s after the stop; 0.0001 m with no trim on this ideal vehicle)
     off = np.array([[0.2, 0.0, 0.0], [-0.2, 0.1, 0.0], [0.0, -0.2, 0.0]])
     worst, final, cs = _fly_lagged(DATA / "trace_line_3_complete.yaml", 0.55, 0.55, offset_m=off,
                                    trim_s=1.0)
-    assert final < 0.02
+    assert final < 0.08
     assert np.allclose(cs.trim_m, -off, atol=0.02)
     assert worst < 0.3
+
+
+def test_the_trim_integrates_only_while_the_commanded_state_holds():
+    cs = CommandedState(1, LIMITS, np.array([0.5]), 0.05, trim_tau_s=1.0)
+    on = np.array([True])
+    z = np.zeros((1, 3))
+    off = np.array([[0.3, 0.0, 0.0]])  # the vehicle sits 0.3 m east of where it was sent
+    cs.sync(z, z, on)
+    for _ in range(10):  # holding, but not yet for TRIM_QUIET_S: no trim
+        cs.sync(cs.model()[0] + off, z, on)
+        cs.advance(z, z, z, np.zeros(3))
+        cs.lead(z)
+    assert not cs.trim_m.any()
+    for _ in range(60):
+        cs.sync(cs.model()[0] + off, z, on)
+        cs.advance(z, z, z, np.zeros(3))
+        cs.lead(z)
+    trimmed = float(cs.trim_m[0, 0])
+    assert trimmed < -0.1
+    cs.vel_m_s[:] = [[1.0, 0.0, 0.0]]  # moving: the trim decays with its integral time
+    for _ in range(20):
+        cs.sync(cs.model()[0] + off, np.array([[1.0, 0, 0]]), on)
+        cs.vel_m_s[:] = [[1.0, 0.0, 0.0]]
+    assert cs.trim_m[0, 0] == pytest.approx(trimmed * np.exp(-1.0), rel=1e-6)
+
+
+def test_the_bias_estimate_uses_the_sample_times():
+    from showctl.flight.commanded import VelocityBias
+
+    vb = VelocityBias(2, tau_s=0.2)
+    ok = np.array([True, True])
+    v_rep = np.array([[0.3, 0.0, 0.0], [1.3, 0.0, 0.0]])  # biased by 0.3 m/s east, both
+    x = np.zeros((2, 3))
+    for k in range(60):  # drone 2 moves at 1 m/s; its sample repeats every other tick
+        t = np.array([0.05 * k, 0.1 * (k // 2)])
+        x[1, 0] = t[1] * 1.0
+        b = vb.update(x, v_rep, t, ok)
+    assert b[:, 0].tolist() == pytest.approx([0.3, 0.3], abs=1e-3)
+    assert vb.update(x, v_rep, t, np.array([True, False]))[1].tolist() == [0.0, 0.0, 0.0]
 
 
 def test_the_measured_state_barrier_keeps_the_antipodal_swap_apart():
@@ -311,7 +352,7 @@ _IGNORE = ("sim_speed", "mc_speed", "sim_accel", "mc_accel")
 
 
 def _fly_emulator(flavor: str, setpoint: str, show: str = "trace_line_3_complete.yaml",
-                  *, degraded_ok: bool = False):
+                  *, degraded_ok: bool = False, log_dir: Path | None = None):
     import sys
 
     sys.path.insert(0, str(Path(__file__).parent))
@@ -319,7 +360,7 @@ def _fly_emulator(flavor: str, setpoint: str, show: str = "trace_line_3_complete
 
     from showctl.flight.sequence import FlyConfig
 
-    run = fly_sitl(DATA / show, flavor=flavor,
+    run = fly_sitl(DATA / show, flavor=flavor, log_dir=log_dir,
                    config=FlyConfig(setpoint=setpoint, ignore_checks=_IGNORE))
     assert run.report is not None and run.report["setpoint"] == setpoint
     if degraded_ok and run.report["outcome"] == "degraded":
@@ -328,14 +369,62 @@ def _fly_emulator(flavor: str, setpoint: str, show: str = "trace_line_3_complete
     return run.report
 
 
+@pytest.fixture(scope="module", params=["px4", "ardupilot"])
+def full_state_flight(request, tmp_path_factory):
+    """One full-state flight of the issue's show per flavour, shared by the tests below: the
+    flavour, the report and the fly log (``fly_log.npz``: data (T, N, C), its columns)."""
+    folder = tmp_path_factory.mktemp(f"fs-{request.param}")
+    rep = _fly_emulator(request.param, "full-state", log_dir=folder)
+    log = np.load(folder / "fly_log.npz")
+    return request.param, rep, log["data"], [str(c) for c in log["columns"]]
+
+
+def _cols(data, columns, *names):
+    return data[:, :, [columns.index(c) for c in names]]
+
+
 @pytest.mark.timeout(240)
-@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
-def test_full_state_tracks_within_half_a_metre_on_both_flavours(flavor):
-    rep = _fly_emulator(flavor, "full-state")
+def test_full_state_tracks_within_half_a_metre_on_both_flavours(full_state_flight):
+    _, rep, _, _ = full_state_flight
     assert rep["max_tracking_error_m"] < 0.5, rep
     assert rep["final_formation_error_m"] < 0.5, rep
     pred = rep["predicted"]
     assert pred["max_tracking_error_m"] < 0.05  # simulate's figure for the same show
+
+
+@pytest.mark.timeout(240)
+def test_the_show_starts_with_every_vehicle_at_its_start_position(full_state_flight):
+    # ArduCopter's NAV_TAKEOFF used to leave the vehicles up to 0.4 m low at the first row
+    from showctl.flight.sequence import START_TOLERANCE_M
+
+    flavor, rep, data, cols = full_state_flight
+    pos = _cols(data, cols, "pos_e_m", "pos_n_m", "pos_u_m")[0]
+    ref = _cols(data, cols, "ref_e_m", "ref_n_m", "ref_u_m")[0]
+    assert data[0, 0, cols.index("t_s")] < 0.1
+    assert np.abs(pos[:, 2] - ref[:, 2]).max() < START_TOLERANCE_M, (flavor, pos - ref)
+    # the first row is read up to one loop period after the last check
+    assert np.linalg.norm(pos - ref, axis=1).max() < START_TOLERANCE_M + 0.05, (flavor, pos - ref)
+    assert not [e for e in rep["events"] if e["type"] == "start_not_settled"]
+
+
+@pytest.mark.timeout(240)
+def test_the_log_carries_the_commanded_state(full_state_flight):
+    flavor, rep, data, cols = full_state_flight
+    # flying the show (Phase.SHOW) with a fresh position: a stale drone is held, its commanded
+    # state restarted from its measured one when it is fresh again
+    show = (data[:, :, cols.index("phase")] == 5) & (data[:, :, cols.index("position_age_s")]
+                                                      <= 0.5)
+    assert show.mean() > 0.9
+    for axis in "enu":
+        for col in (f"cmd_pos_{axis}_m", f"cmd_vel_{axis}_m_s"):
+            assert np.isfinite(data[:, :, cols.index(col)][show]).all(), col
+    pos = _cols(data, cols, "pos_e_m", "pos_n_m", "pos_u_m")
+    cmd = _cols(data, cols, "cmd_pos_e_m", "cmd_pos_n_m", "cmd_pos_u_m")
+    gap = np.linalg.norm(pos - cmd, axis=2)[show]
+    assert gap.max() == pytest.approx(rep["max_command_error_m"], abs=1e-3)  # 4 decimals logged
+    # the vehicle follows its commanded state within the tracking bound of the issue (0.5 m)
+    assert rep["max_command_error_m"] < 0.5, (flavor, rep["max_command_error_m"])
+    assert rep["tracking_error_of"] == "measured position - reference"
 
 
 @pytest.mark.timeout(240)
