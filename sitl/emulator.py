@@ -33,7 +33,7 @@ import numpy as np
 import pymap3d
 from pymavlink.dialects.v20 import common as mavc
 
-from sitl import dispatch, loop
+from sitl import dispatch, inbound, loop
 from sitl.config import EmulatorConfig, grid_positions
 from sitl.faults import FaultModel
 from sitl.flavors import Flavor, make_flavor
@@ -44,6 +44,8 @@ from sitl.telemetry import BUILDERS, Telemetry
 from sitl.truth import TruthRecorder, write_truth
 from sitl.vehicle import VehicleParams
 from sitl.wire import Outgoing, out
+from sitl.wire import encoder as wire_encoder
+from sitl.wire import frames as wire_frames
 from sitl.wire import pack as wire_pack
 
 MAX_STEPS_PER_TICK = 200
@@ -168,7 +170,9 @@ class Emulator:
                                  self.flavor.param_bytewise)
         self.telemetry = Telemetry(n, {**self.flavor.default_streams_hz, **cfg.stream_hz},
                                    set(self.dialect.mavlink_map), self.rng)
-        self.senders = []  # one MAVLink sender per vehicle
+        self.senders = []  # one MAVLink sender per vehicle (ids and signing state)
+        self.seq_out = np.zeros(n, dtype=np.int64)
+        """Each vehicle's outgoing MAVLink sequence number (the next frame's)."""
         for i in range(n):
             m = self.dialect.MAVLink(None, srcSystem=int(self.sysid[i]), srcComponent=1)
             m.robust_parsing = True
@@ -195,6 +199,10 @@ class Emulator:
             "msgs_out": 0, "msgs_in": 0, "ticks": 0, "worst_lag_s": 0.0, "bytes_out": 0,
         }
         self.msgs_out_by_type: dict[str, int] = {}
+        self.batching = True
+        """Pack due LOCAL_POSITION_NED and apply incoming setpoints in batches where the bytes
+        and the state come out the same (False: every message through pymavlink and its
+        handler, the reference path the benchmark compares against)."""
         self.vehicles = [VehicleView(self, i) for i in range(n)]
         self._build_links()
 
@@ -333,9 +341,9 @@ class Emulator:
         """Send ``msg`` from vehicle ``i`` (dropped when silent or lost; delayed by latency)."""
         if self.faults.silent_at_s[i] <= self.t:
             return
-        mav = self.senders[i]
-        buf = wire_pack(mav, msg[0], msg[1])
-        mav.seq = (mav.seq + 1) & 0xFF
+        seq = int(self.seq_out[i])
+        buf = wire_pack(self.senders[i], msg[0], msg[1], seq)
+        self.seq_out[i] = (seq + 1) & 0xFF
         self.stats["msgs_out"] += 1
         if self.faults.lose_down():
             return
@@ -346,6 +354,30 @@ class Emulator:
             self.later(self.faults.delay_s(), lambda: link.send(buf))
         else:
             link.send(buf)
+
+    @property
+    def fast_out(self) -> bool:
+        """Outgoing frames may be packed in batches: unsigned, no downlink loss or latency (the
+        per-message path keeps the fault model's draws in order)."""
+        return (self.batching and self.cfg.signing_key is None
+                and self.cfg.faults.loss_down <= 0.0 and not self.faults.has_delay)
+
+    def send_batch(self, idx: np.ndarray, rec: np.ndarray, name: str) -> None:
+        """Send one message type from the vehicles ``idx`` (unique, none silent): ``rec`` their
+        payload records (see :data:`sitl.telemetry.BATCH`); only when :attr:`fast_out`."""
+        if len(idx) == 0:
+            return
+        enc = wire_encoder(self.dialect.mavlink_map[self.telemetry.msg_ids[name]])
+        seq = self.seq_out[idx]
+        bufs = wire_frames(enc, rec, seq, self.sysid[idx])
+        self.seq_out[idx] = (seq + 1) & 0xFF
+        self.stats["msgs_out"] += len(bufs)
+        self.msgs_out_by_type[name] = self.msgs_out_by_type.get(name, 0) + len(bufs)
+        links = self.link_of
+        for i, buf in zip(idx.tolist(), bufs, strict=True):
+            link = links[i]
+            if link is not None:
+                link.send(buf)
 
     def send_named(self, i: int, name: str) -> None:
         """Send the stream message ``name`` of vehicle ``i`` now, if it can be built now."""
@@ -479,13 +511,20 @@ class Emulator:
         chunks = link.on_readable(sock)
         if isinstance(link, TcpServerLink):
             self._sync_tcp(link)
+        batch = inbound.SetpointBatch() if inbound.usable(self, link) else None
         for data in chunks:
+            if batch is not None:
+                if batch.take(self, link, data):  # setpoints only: applied together below
+                    continue
+                batch.flush(self)  # anything else keeps its order after them
             try:
                 msgs = link.parser.parse_buffer(data) or []
             except Exception:  # a malformed frame must not kill the vehicle
                 continue
             for m in msgs:
                 dispatch.receive(self, link, m)
+        if batch is not None:
+            batch.flush(self)
 
     def _sync_tcp(self, link: TcpServerLink) -> None:
         sel = self._sel

@@ -19,12 +19,18 @@ import pymap3d
 from pymavlink.dialects.v20 import common as mavc
 
 from sitl.config import STREAM_NAMES
-from sitl.wire import Outgoing, out
+from sitl.flavors.base import Flavor
+from sitl.wire import Outgoing, encoder, out
 
 if TYPE_CHECKING:
     from sitl.emulator import Emulator
 
 Builder = Callable[["Emulator", int], "Outgoing | None"]
+
+Geo = tuple[float, float, float]
+
+GEO_STREAMS = ("GPS_RAW_INT", "GLOBAL_POSITION_INT", "ALTITUDE", "VFR_HUD")
+"""Streams that report the geodetic position (converted only for the vehicles due one)."""
 
 
 class Telemetry:
@@ -59,7 +65,14 @@ class Telemetry:
         self._known = known_ids
         self._geo_t = -1.0
         self._geo = np.zeros((n, 3))
+        self._geo_row_t = np.full(n, -1.0)
+        self._geo_cols = [k for k, name in enumerate(STREAM_NAMES) if name in GEO_STREAMS]
+        self._home_geo: dict[int, tuple[Geo, Geo]] = {}
+        """Vehicle -> (home ENU m, its lat, lon, alt): converted again only when home moves."""
         self._ned_t = -1.0
+        self._ned_pos_a = np.zeros((n, 3))
+        self._ned_vel_a = np.zeros((n, 3))
+        self._ned_list_t = -1.0
         self._ned_pos: list[list[float]] = []
         self._ned_vel: list[list[float]] = []
 
@@ -100,6 +113,9 @@ class Telemetry:
         if not due.any():
             return
         silent = emu.faults.silent_at_s <= t
+        geo_rows = due[:, self._geo_cols].any(axis=1) & ~silent
+        if emu.batching and geo_rows.any():
+            self.prepare_geodetic(emu, np.flatnonzero(geo_rows))
         for k in np.nonzero(due.any(axis=0))[0]:
             name = self.names[k]
             idx = np.nonzero(due[:, k])[0]
@@ -107,6 +123,11 @@ class Telemetry:
             # keep the schedule (a late tick is made up at the next one) unless far behind
             nd = self.next_due_s[idx, k] + iv
             self.next_due_s[idx, k] = np.where(nd <= t - 0.25, t + iv, nd)
+            batch = BATCH.get(name) if emu.fast_out else None
+            if batch is not None:  # the whole group at once (same bytes, see sitl.wire.frames)
+                rows, rec = batch(emu, idx[~silent[idx]])
+                emu.send_batch(rows, rec, name)
+                continue
             build = BUILDERS[name]
             for i in idx:
                 if silent[i]:
@@ -125,29 +146,65 @@ class Telemetry:
             lat, lon, alt = pymap3d.enu2geodetic(p[:, 0], p[:, 1], p[:, 2], lat0, lon0, h0)
             self._geo = np.stack([lat, lon, alt], axis=1)
             self._geo_t = emu.t
+            self._geo_row_t[:] = emu.t
         return self._geo
 
-    def local_ned(self, emu: Emulator, i: int) -> tuple[list[float], list[float]]:
-        """Reported local NED position (m, about the boot point, with the configured noise) and
-        velocity (m/s) of ``i``; computed for all vehicles at once per tick."""
+    def prepare_geodetic(self, emu: Emulator, idx: np.ndarray) -> None:
+        """Convert the rows ``idx`` only (the vehicles due a geodetic message this tick; the
+        conversion is elementwise, so each row is what :meth:`geodetic` gives)."""
+        todo = idx[self._geo_row_t[idx] != emu.t]
+        if len(todo) == 0:
+            return
+        p = emu.fleet.kin.pos_enu_m[todo]
+        lat0, lon0, h0 = emu.home_geo
+        lat, lon, alt = pymap3d.enu2geodetic(p[:, 0], p[:, 1], p[:, 2], lat0, lon0, h0)
+        self._geo[todo] = np.stack([lat, lon, alt], axis=1)
+        self._geo_row_t[todo] = emu.t
+
+    def geo(self, emu: Emulator, i: int) -> np.ndarray:
+        """Lat deg, lon deg, alt m AMSL of vehicle ``i`` now (:meth:`geodetic`'s row)."""
+        if self._geo_row_t[i] != emu.t:
+            self.geodetic(emu)
+        row: np.ndarray = self._geo[i]
+        return row
+
+    def local_ned_arrays(self, emu: Emulator) -> tuple[np.ndarray, np.ndarray]:
+        """``(N, 3)`` reported local NED positions (m, about each boot point, with the configured
+        noise) and velocities (m/s), computed for all vehicles once per tick."""
         if self._ned_t != emu.t:
             d = emu.fleet.kin.pos_enu_m - emu.start_enu_m
             v = emu.fleet.kin.vel_est_enu_m_s  # what the estimator believes
             pos = np.stack([d[:, 1], d[:, 0], -d[:, 2]], axis=1)
             if emu.cfg.faults.pos_noise_m > 0:
                 pos = pos + emu.faults.noise(pos.shape)
-            self._ned_pos = pos.tolist()
-            self._ned_vel = np.stack([v[:, 1], v[:, 0], -v[:, 2]], axis=1).tolist()
+            self._ned_pos_a = pos
+            self._ned_vel_a = np.stack([v[:, 1], v[:, 0], -v[:, 2]], axis=1)
             self._ned_t = emu.t
+        return self._ned_pos_a, self._ned_vel_a
+
+    def local_ned(self, emu: Emulator, i: int) -> tuple[list[float], list[float]]:
+        """:meth:`local_ned_arrays` of vehicle ``i`` as lists."""
+        pos, vel = self.local_ned_arrays(emu)
+        if self._ned_list_t != self._ned_t:
+            self._ned_pos = pos.tolist()
+            self._ned_vel = vel.tolist()
+            self._ned_list_t = self._ned_t
         return self._ned_pos[i], self._ned_vel[i]
 
     @staticmethod
     def home_geo(emu: Emulator, i: int) -> tuple[float, float, float]:
         """Home of vehicle ``i``: lat deg, lon deg, alt m AMSL."""
         h = emu.fleet.home_enu_m[i]
+        key = (float(h[0]), float(h[1]), float(h[2]))
+        cache = emu.telemetry._home_geo
+        hit = cache.get(i)
+        if hit is not None and hit[0] == key:
+            return hit[1]
         lat0, lon0, h0 = emu.home_geo
         lat, lon, alt = pymap3d.enu2geodetic(h[0], h[1], h[2], lat0, lon0, h0)
-        return float(lat), float(lon), float(alt)
+        val = (float(lat), float(lon), float(alt))
+        cache[i] = (key, val)
+        return val
 
     @staticmethod
     def voltage(emu: Emulator) -> np.ndarray:
@@ -219,7 +276,7 @@ def msg_gps_raw(emu: Emulator, i: int) -> Outgoing:
         t_nofix = t_us if emu.flavor.gps_time_without_fix() else 0
         return out(mavc.MAVLink_gps_raw_int_message, t_nofix, mavc.GPS_FIX_TYPE_NO_FIX, 0, 0, 0,
                    65535, 65535, 0, 0, 0)
-    lat, lon, alt = emu.telemetry.geodetic(emu)[i]
+    lat, lon, alt = emu.telemetry.geo(emu, i)
     v = emu.fleet.kin.vel_enu_m_s[i]
     gs = math.hypot(v[0], v[1])
     cog = int((math.degrees(math.atan2(v[0], v[1])) % 360) * 100) if gs > 0.1 else 0
@@ -235,7 +292,7 @@ def msg_global_pos(emu: Emulator, i: int) -> Outgoing | None:
             return None  # no global position before the estimate has one
         return out(mavc.MAVLink_global_position_int_message, _boot_ms(emu), 0, 0, 0, 0, 0, 0, 0,
                    0)
-    lat, lon, alt = emu.telemetry.geodetic(emu)[i]
+    lat, lon, alt = emu.telemetry.geo(emu, i)
     p = f.kin.pos_enu_m[i]
     v = f.kin.vel_est_enu_m_s[i]
     rel = p[2] - f.home_enu_m[i, 2]
@@ -305,7 +362,7 @@ def msg_origin(emu: Emulator, i: int) -> Outgoing | None:
 
 
 def msg_altitude(emu: Emulator, i: int) -> Outgoing:
-    _, _, alt = emu.telemetry.geodetic(emu)[i]
+    _, _, alt = emu.telemetry.geo(emu, i)
     p = emu.fleet.kin.pos_enu_m[i]
     rel = float(p[2] - emu.fleet.home_enu_m[i, 2])
     local = float(p[2] - emu.start_enu_m[i, 2])
@@ -316,7 +373,7 @@ def msg_altitude(emu: Emulator, i: int) -> Outgoing:
 def msg_vfr_hud(emu: Emulator, i: int) -> Outgoing:
     f = emu.fleet
     v = f.kin.vel_est_enu_m_s[i]
-    _, _, alt = emu.telemetry.geodetic(emu)[i]
+    _, _, alt = emu.telemetry.geo(emu, i)
     gs = math.hypot(v[0], v[1])
     hdg = int(math.degrees(f.yaw_rad[i]) % 360)
     thr = 50 if f.armed[i] and not f.ground[i] else 0
@@ -337,6 +394,31 @@ def msg_autopilot_version(emu: Emulator, i: int) -> Outgoing:
                emu.flavor.capabilities, emu.flavor.flight_sw_version, 0, 0, 0,
                [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011, uid, [0] * 18)
 
+
+_LPN = encoder(mavc.MAVLink_local_position_ned_message)
+
+
+def batch_local_pos(emu: Emulator, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """LOCAL_POSITION_NED of the vehicles ``idx`` at once: (the rows the flavour reports, their
+    payload records); the same values as :func:`msg_local_pos`."""
+    fl = emu.flavor
+    if type(fl).local_position_known is not Flavor.local_position_known:
+        known = [fl.local_position_known(emu, i) for i in idx.tolist()]
+        idx = idx[np.array(known, dtype=bool)]
+    pos, vel = emu.telemetry.local_ned_arrays(emu)
+    rec = np.zeros(len(idx), dtype=_LPN.dtype)
+    rec["f0"] = _boot_ms(emu)
+    for k in range(3):
+        rec[f"f{k + 1}"] = pos[idx, k]
+        rec[f"f{k + 4}"] = vel[idx, k]
+    return idx, rec
+
+
+BatchBuilder = Callable[["Emulator", np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+BATCH: dict[str, BatchBuilder] = {"LOCAL_POSITION_NED": batch_local_pos}
+"""Stream messages built for every due vehicle at once (``(rows, records)`` of the message's
+:class:`~sitl.wire.Encoder` dtype), used when the frames need no signing, loss or latency."""
 
 BUILDERS: dict[str, Builder] = {
     "HEARTBEAT": msg_heartbeat,

@@ -13,6 +13,7 @@ import hashlib
 import struct
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavc
 
 _mcrf4xx: Any
@@ -24,6 +25,23 @@ except ImportError:  # pragma: no cover - pure Python fallback
     _mcrf4xx = None
 
 _HEADER = struct.Struct("<BBBBBBBHB")
+_CODES = {"B": "u1", "b": "i1", "H": "u2", "h": "i2", "I": "u4", "i": "i4", "Q": "u8",
+          "q": "i8", "f": "f4", "d": "f8", "c": "S1", "s": "S1"}
+
+
+def _dtype_fields(fmt: str) -> list[tuple[str, str]]:
+    """Little-endian structured fields of a ``struct`` format such as ``<IffffffH3B``."""
+    import re
+
+    fields: list[tuple[str, str]] = []
+    for count, code in re.findall(r"(\d*)([a-zA-Z])", fmt.lstrip("<")):
+        k = int(count) if count else 1
+        if code == "s":
+            fields.append((f"f{len(fields)}", f"S{k}"))
+            continue
+        for _ in range(k):
+            fields.append((f"f{len(fields)}", "<" + _CODES[code]))
+    return fields
 _CRC = struct.Struct("<H")
 _SIGN = struct.Struct("<BQ")
 
@@ -62,6 +80,9 @@ class Encoder:
         params = list(inspect.signature(cls).parameters.values())
         self.defaults = [p.default for p in params]
         self.n_args = len(names)
+        fmt = self.struct.format
+        self.dtype = np.dtype(_dtype_fields(fmt if isinstance(fmt, str) else fmt.decode()))
+        """Structured dtype of the untruncated payload (wire order), for :func:`frames`."""
 
     def payload(self, args: tuple[Any, ...]) -> bytes:
         """The untruncated payload."""
@@ -78,17 +99,18 @@ class Encoder:
                 vals.append(v)
         return self.struct.pack(*vals)
 
-    def frame(self, mav: Any, args: tuple[Any, ...]) -> bytes:
-        """A complete MAVLink 2 frame from ``mav`` (its srcSystem, srcComponent, seq, signing).
+    def frame(self, mav: Any, args: tuple[Any, ...], seq: int | None = None) -> bytes:
+        """A complete MAVLink 2 frame from ``mav`` (its srcSystem, srcComponent, signing) with
+        sequence number ``seq`` (None: ``mav.seq``).
 
-        Does not advance ``mav.seq`` (the caller does); advances the signing timestamp.
+        Does not advance any sequence counter (the caller does); advances the signing timestamp.
         """
         payload = self.payload(args).rstrip(b"\x00") or b"\x00"
         signing = mav.signing
         signed = bool(signing.sign_outgoing)
         header = _HEADER.pack(
-            0xFD, len(payload), 1 if signed else 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
-            self.msg_id & 0xFFFF, self.msg_id >> 16,
+            0xFD, len(payload), 1 if signed else 0, 0, mav.seq if seq is None else seq,
+            mav.srcSystem, mav.srcComponent, self.msg_id & 0xFFFF, self.msg_id >> 16,
         )
         body = header + payload
         crc = _crc(body[1:] + self.crc_extra)
@@ -120,12 +142,69 @@ def encoder(cls: type) -> Encoder:
     return e
 
 
-def pack(mav: Any, cls: type, args: tuple[Any, ...]) -> bytes:
-    """Frame ``cls(*args)`` from ``mav``; falls back to pymavlink for anything unusual."""
+def pack(mav: Any, cls: type, args: tuple[Any, ...], seq: int | None = None) -> bytes:
+    """Frame ``cls(*args)`` from ``mav`` with sequence number ``seq`` (None: ``mav.seq``);
+    falls back to pymavlink for anything unusual."""
     try:
-        return encoder(cls).frame(mav, args)
+        return encoder(cls).frame(mav, args, seq)
     except (struct.error, TypeError, ValueError):
+        if seq is not None:
+            mav.seq = seq
         return bytes(cls(*args).pack(mav))
 
 
-__all__ = ["Encoder", "Outgoing", "encoder", "mavc", "out", "pack"]
+def frames(enc: Encoder, payload: np.ndarray, seq: np.ndarray, sysid: np.ndarray,
+           compid: int = 1) -> list[bytes]:
+    """Unsigned MAVLink 2 frames of one message type for many senders at once.
+
+    Parameters
+    ----------
+    enc
+        The message type's :class:`Encoder`.
+    payload
+        ``(M,)`` records of ``enc.dtype`` (the untruncated payloads, wire order).
+    seq, sysid
+        ``(M,)`` each frame's sequence number and sender system id.
+
+    The bytes are those of :meth:`Encoder.frame` (trailing zero bytes of each payload trimmed,
+    CRC with CRC_EXTRA); a test holds them to pymavlink's.
+    """
+    m = len(payload)
+    if m == 0:
+        return []
+    body = payload.view(np.uint8).reshape(m, -1)
+    width = body.shape[1]
+    nz = body != 0
+    length = width - np.argmax(nz[:, ::-1], axis=1)
+    length[~nz.any(axis=1)] = 1  # an all-zero payload keeps one byte
+    full = np.zeros((m, 10 + width), dtype=np.uint8)
+    full[:, 0] = 0xFD
+    full[:, 1] = length
+    full[:, 4] = seq
+    full[:, 5] = sysid
+    full[:, 6] = compid
+    full[:, 7] = enc.msg_id & 0xFF
+    full[:, 8] = (enc.msg_id >> 8) & 0xFF
+    full[:, 9] = enc.msg_id >> 16
+    full[:, 10:] = body
+    blob = full.tobytes()
+    view = memoryview(blob)
+    stride = 10 + width
+    extra = enc.crc_extra
+    pack_crc = _CRC.pack
+    out: list[bytes] = []
+    append = out.append
+    if _mcrf4xx is None:  # pragma: no cover - pure Python fallback
+        for r, n in enumerate((10 + length).tolist()):
+            b = blob[r * stride:r * stride + n]
+            append(b + pack_crc(_crc(b[1:] + extra)))
+        return out
+    crc = _mcrf4xx
+    for r, n in enumerate((10 + length).tolist()):
+        start = r * stride
+        append(blob[start:start + n]
+               + pack_crc(crc(extra, crc(view[start + 1:start + n], 0xFFFF))))
+    return out
+
+
+__all__ = ["Encoder", "Outgoing", "encoder", "frames", "mavc", "out", "pack"]
