@@ -83,6 +83,8 @@ def run_one(
     emu_core: int | None,
     verbose: bool = False,
     backend: str = "pymavlink",
+    profile: str | None = None,
+    batching: bool = True,
 ) -> dict[str, Any]:
     """Fly one N-drone show against a separate emulator process; return the figures."""
     from showctl.flight.sequence import Flight, FlyConfig
@@ -120,12 +122,15 @@ def run_one(
         *emu_args,
     ]
     # our sockets first: the emulator's ephemeral ports could land in the chosen free block
+    fleet: Any
     if backend == "mavsdk":
         from showctl.link.mavsdk import open_mavsdk_fleet
 
         fleet = open_mavsdk_fleet(udp)
     else:
         fleet = open_fleet(udp=udp, flavor="auto")
+        for net in fleet.networks:
+            net.batching = batching
     emu = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         if emu_core is not None:
@@ -151,12 +156,22 @@ def run_one(
         t0 = time.monotonic()
         cpu0 = time.process_time()
         flight = Flight(show, fleet, cfg)
+        show_cpu = _instrument_show_ticks(flight)
+        prof = None
+        if profile:
+            import cProfile
+
+            prof = cProfile.Profile(time.process_time)
+            prof.enable()
         try:
             flight.run()
             outcome = None
         except Exception as exc:  # noqa: BLE001 - a benchmark reports failures as data
             outcome = f"error: {exc}"
         finally:
+            if prof is not None:
+                prof.disable()
+                prof.dump_stats(f"{profile}.{n}")
             fleet.close()
             flight_log.removeHandler(echo)
         rep: dict[str, Any] = {} if flight.report is None else flight.report.as_dict()
@@ -180,6 +195,7 @@ def run_one(
         "loop_work_p50_ms": rep.get("loop_work_p50_ms"),
         "loop_work_p99_ms": rep.get("loop_work_p99_ms"),
         "fly_cpu_fraction_whole_run": cpu / wall if wall > 0 else None,
+        **show_cpu.figures(),
         "max_position_age_s": rep.get("max_position_age_s"),
         "messages_received": rep.get("messages_received"),
         "messages_lost": rep.get("messages_lost"),
@@ -187,6 +203,47 @@ def run_one(
         "final_formation_error_m": rep.get("final_formation_error_m"),
         "wall_s": wall,
     }
+
+
+class _ShowCpu:
+    """CPU time (this process) of fly's show ticks and over the show's wall span."""
+
+    def __init__(self) -> None:
+        self.tick_cpu_s: list[float] = []
+        self.first: tuple[float, float] | None = None
+        self.last: tuple[float, float] | None = None
+
+    def figures(self) -> dict[str, Any]:
+        if not self.tick_cpu_s or self.first is None or self.last is None:
+            return {"show_ticks": 0}
+        ticks = np.array(self.tick_cpu_s)
+        wall = self.last[0] - self.first[0]
+        return {
+            "show_ticks": len(ticks),
+            "show_tick_cpu_p50_ms": round(float(np.percentile(ticks, 50)) * 1e3, 2),
+            "show_tick_cpu_p99_ms": round(float(np.percentile(ticks, 99)) * 1e3, 2),
+            "fly_cpu_fraction_during_show": (
+                round((self.last[1] - self.first[1]) / wall, 4) if wall > 0 else None
+            ),
+        }
+
+
+def _instrument_show_ticks(flight: Any) -> _ShowCpu:
+    """Wrap ``flight._show_tick`` to time each show tick in process CPU time."""
+    rec = _ShowCpu()
+    inner = flight._show_tick
+
+    def timed(now: float) -> None:
+        c0 = time.process_time()
+        if rec.first is None:
+            rec.first = (time.monotonic(), c0)
+        inner(now)
+        c1 = time.process_time()
+        rec.tick_cpu_s.append(c1 - c0)
+        rec.last = (time.monotonic(), c1)
+
+    flight._show_tick = timed
+    return rec
 
 
 def _best(results: list[dict[str, Any]], limit_ms: float) -> int:
@@ -208,6 +265,7 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=20.0)
     ap.add_argument("--p99-limit-ms", type=float, default=60.0)
     ap.add_argument("--verbose", action="store_true", help="print fly's progress to stderr")
+    ap.add_argument("--profile", default=None, help="write fly's cProfile stats to PROFILE.N")
     ap.add_argument(
         "--mavsdk-sizes",
         default="",
@@ -227,6 +285,7 @@ def main() -> None:
             fly_core=fly_core,
             emu_core=emu_core,
             verbose=args.verbose,
+            profile=args.profile,
         )
         results.append(r)
         print(json.dumps(r), file=sys.stderr)

@@ -46,11 +46,12 @@ import selectors
 import socket
 import struct
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, NamedTuple
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 from pymavlink.generator.mavcrc import x25crc
 
@@ -64,6 +65,34 @@ _RCVBUF = 4 * 1024 * 1024
 _TLOG_HEADER = struct.Struct(">Q")
 _SIGNING_EPOCH_S = 1420070400  # 2015-01-01T00:00:00Z
 _SIG_LEN = mav.MAVLINK_SIGNATURE_BLOCK_LEN
+
+_mcrf4xx: Any
+try:  # the C CRC-16/MCRF4XX (MAVLink's X.25 CRC) pymavlink itself uses when installed
+    import fastcrc
+
+    _mcrf4xx = fastcrc.crc16.mcrf4xx
+except ImportError:  # pragma: no cover - pymavlink's pure-Python CRC instead
+    _mcrf4xx = None
+_CRC_EXTRA: dict[int, bytes] = {
+    int(i): bytes([int(c.crc_extra)]) for i, c in mav.mavlink_map.items()
+}
+_LPN_ID = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_LPN = mav.MAVLink_local_position_ned_message.unpacker
+_LPN_PAD = bytes(_LPN.size)
+_CRC = struct.Struct("<H")
+
+
+class LocalPositionNed(NamedTuple):
+    """LOCAL_POSITION_NED decoded with ``struct`` (the fields fly reads; m, m/s, local NED)."""
+
+    time_boot_ms: int
+    x: float
+    y: float
+    z: float
+    vx: float
+    vy: float
+    vz: float
+
 
 MOVE_AFTER_SILENT_S = 1.0
 """Without signing, a sysid's address moves only after its pinned one was silent this long, s."""
@@ -229,6 +258,62 @@ def split_packets(buf: bytearray) -> tuple[list[bytearray], int]:
     return out, i
 
 
+def payload_dtype(cls: Any) -> np.dtype[Any]:
+    """The structured dtype of the untruncated payload of a pymavlink message class without
+    array fields (wire order, little-endian), fields named as ``cls.ordered_fieldnames``."""
+    import re
+
+    codes = {"B": "u1", "b": "i1", "H": "u2", "h": "i2", "I": "u4", "i": "i4", "Q": "u8",
+             "q": "i8", "f": "f4", "d": "f8"}  # fmt: skip
+    fmt = cls.unpacker.format
+    fmt = fmt if isinstance(fmt, str) else fmt.decode()
+    found = re.findall(r"(\d*)([a-zA-Z])", fmt.lstrip("<"))
+    items = [c for n, c in found for _ in range(int(n or 1))]
+    if any(cls.array_lengths) or len(items) != len(cls.ordered_fieldnames):
+        raise ValueError(f"{cls.__name__}: only messages without array fields")
+    names = cls.ordered_fieldnames
+    return np.dtype([(f, "<" + codes[c]) for f, c in zip(names, items, strict=True)])
+
+
+def frame_many(
+    cls: Any, records: np.ndarray, seq: np.ndarray, src_system: int, src_component: int
+) -> list[bytes]:
+    """Unsigned MAVLink 2 frames of message ``cls`` from one sender: ``records`` the ``(M,)``
+    payloads (:func:`payload_dtype`), ``seq`` each frame's sequence number. The bytes pymavlink's
+    ``pack`` gives (trailing zero bytes of each payload trimmed, CRC with CRC_EXTRA)."""
+    m = len(records)
+    if m == 0:
+        return []
+    body = np.ascontiguousarray(records).view(np.uint8).reshape(m, -1)
+    width = body.shape[1]
+    nz = body != 0
+    length = width - np.argmax(nz[:, ::-1], axis=1)
+    length[~nz.any(axis=1)] = 1  # an all-zero payload keeps one byte
+    full = np.zeros((m, 10 + width), dtype=np.uint8)
+    msg_id = int(cls.id)
+    full[:, 0] = _MAGIC_V2
+    full[:, 1] = length
+    full[:, 4] = seq
+    full[:, 5] = src_system
+    full[:, 6] = src_component
+    full[:, 7] = msg_id & 0xFF
+    full[:, 8] = (msg_id >> 8) & 0xFF
+    full[:, 9] = msg_id >> 16
+    full[:, 10:] = body
+    blob = full.tobytes()
+    view = memoryview(blob)
+    stride = 10 + width
+    extra = _CRC_EXTRA[msg_id]
+    crc, pack_crc = _mcrf4xx, _CRC.pack
+    out: list[bytes] = []
+    for r, n in enumerate((10 + length).tolist()):
+        start = r * stride
+        out.append(
+            blob[start : start + n] + pack_crc(crc(extra, crc(view[start + 1 : start + n], 0xFFFF)))
+        )
+    return out
+
+
 def packet_header(pkt: bytes | bytearray) -> tuple[int, int, int, int, bool]:
     """(sysid, compid, msgid, seq, signed) read from a raw v1/v2 packet's header."""
     if pkt[0] == _MAGIC_V2:
@@ -339,6 +424,12 @@ class _Endpoint:
                     continue
                 except OSError:
                     break
+                n = len(data)
+                if n > 2 and data[0] == _MAGIC_V2 and n == 12 + data[1] + (
+                    _SIG_LEN if data[2] & _SIGNED else 0
+                ):  # one whole MAVLink 2 frame per datagram, as autopilots send
+                    out.append((bytearray(data), addr))
+                    continue
                 pkts, _ = split_packets(bytearray(data))
                 out.extend((p, addr) for p in pkts)
             return out
@@ -497,6 +588,11 @@ class Network:
         self.decode_ids = decode_ids
         self.signing_key = signing_key
         self._packer = mav.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
+        self.setpoint_dtype = payload_dtype(mav.MAVLink_set_position_target_local_ned_message)
+        """Wire layout of SET_POSITION_TARGET_LOCAL_NED (records for :meth:`send_records`)."""
+        self.batching = True
+        """Decode LOCAL_POSITION_NED with ``struct`` and frame :meth:`send_records` together
+        (False: pymavlink's objects for each message, the benchmark's reference path)."""
         self._parser = mav.MAVLink(None)  # decodes frames already authenticated (no key)
         self._verifier = mav.MAVLink(None)  # pymavlink's signature check and replay window
         if signing_key is not None:
@@ -598,12 +694,16 @@ class Network:
             msgid = pkt[5]
             if body_end - 8 != pkt[1]:
                 return "crc"
-        cls = mav.mavlink_map.get(msgid)
-        if cls is None:
+        extra = _CRC_EXTRA.get(msgid)
+        if extra is None:
             return "crc"
-        crc = x25crc(pkt[1 : body_end - 2])
-        crc.accumulate([cls.crc_extra])
-        if crc.crc != (pkt[body_end - 2] | (pkt[body_end - 1] << 8)):
+        if _mcrf4xx is not None:
+            crc = _mcrf4xx(extra, _mcrf4xx(memoryview(pkt)[1 : body_end - 2], 0xFFFF))
+        else:  # pragma: no cover - without fastcrc
+            acc = x25crc(pkt[1 : body_end - 2])
+            acc.accumulate(extra)
+            crc = acc.crc
+        if crc != (pkt[body_end - 2] | (pkt[body_end - 1] << 8)):
             return "crc"
         key = self.signing_key
         if key is None:
@@ -669,6 +769,14 @@ class Network:
             if self.decode_ids is not None and msgid not in self.decode_ids:
                 handle(sysid, None, pkt)
                 continue
+            if msgid == _LPN_ID and pkt[0] == _MAGIC_V2 and self.batching:  # the loop's stream
+                end = len(pkt) - (_SIG_LEN if signed else 0) - 2
+                payload = bytes(pkt[10:end])
+                if len(payload) < _LPN.size:
+                    payload += _LPN_PAD[len(payload) :]
+                c.decoded += 1
+                handle(sysid, LocalPositionNed._make(_LPN.unpack(payload)), pkt)
+                continue
             try:
                 msg = self._parser.decode(pkt)
             except mav.MAVError:
@@ -694,6 +802,37 @@ class Network:
         if self.tlog is not None:
             self.tlog.write(data)
         return True
+
+    def send_records(self, sysids: Sequence[int], cls: Any, records: np.ndarray) -> int:
+        """Send one message of type ``cls`` to each of ``sysids``: ``records`` their payloads
+        (``(M,)`` of :func:`payload_dtype`, wire order), framed together with consecutive
+        sequence numbers (the bytes pymavlink packs; signed links pack each through pymavlink).
+        Vehicles whose address is not known yet are skipped; returns how many were sent."""
+        packer = self._packer
+        routes = [self.routes.get(int(s)) for s in sysids]
+        keep = [k for k, r in enumerate(routes) if r is not None]
+        if not keep:
+            return 0
+        if len(keep) < len(routes):
+            records = records[keep]
+        if packer.signing.sign_outgoing or _mcrf4xx is None or not self.batching:
+            names = cls.ordered_fieldnames
+            frames = []
+            for rec in records.tolist():
+                frames.append(bytes(cls(**dict(zip(names, rec, strict=True))).pack(packer)))
+                packer.seq = (packer.seq + 1) & 0xFF
+        else:
+            seq = (packer.seq + np.arange(len(keep))) & 0xFF
+            frames = frame_many(cls, records, seq, packer.srcSystem, packer.srcComponent)
+            packer.seq = (packer.seq + len(keep)) & 0xFF
+        tlog = self.tlog
+        for k, data in zip(keep, frames, strict=True):
+            ep, addr = routes[k]  # type: ignore[misc]  # kept: not None
+            ep.send(data, addr)
+            if tlog is not None:
+                tlog.write(data)
+        self.counters.sent += len(frames)
+        return len(frames)
 
     def flush(self) -> None:
         """Flush the tlog to the OS (on a signal, before anything else)."""

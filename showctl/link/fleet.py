@@ -422,16 +422,46 @@ class Fleet:
     ) -> None:
         """One SET_POSITION_TARGET_LOCAL_NED per vehicle: ``(M, 3)`` NED velocity (m/s) and
         acceleration (m/s^2), ``kind`` a key of :data:`showctl.link.messages.SETPOINT_KINDS`."""
-        mask = msgs.SETPOINT_KINDS[kind]
-        vl = vel_ned_m_s.tolist()
-        al = accel_ned_m_s2.tolist()
-        for k, key in enumerate(keys):
-            self.send(
-                key,
-                msgs.position_target_local_ned(
-                    key[1], vel_ned_m_s=vl[k], accel_ned_m_s2=al[k], type_mask=mask
-                ),
-            )
+        self._send_setpoint_records(
+            keys, msgs.SETPOINT_KINDS[kind], vel_ned_m_s, accel_ned_m_s2, None
+        )
+
+    def send_full_state(
+        self,
+        keys: Sequence[Key],
+        pos_ned_m: FloatArray,
+        vel_ned_m_s: FloatArray,
+        accel_ned_m_s2: FloatArray,
+    ) -> None:
+        """One full-state SET_POSITION_TARGET_LOCAL_NED (type_mask 3072) per vehicle: ``(M, 3)``
+        local NED position (m, each vehicle's own frame), velocity (m/s), acceleration (m/s^2)."""
+        self._send_setpoint_records(
+            keys, msgs.TYPE_MASK_POS_VEL_ACCEL, vel_ned_m_s, accel_ned_m_s2, pos_ned_m
+        )
+
+    def _send_setpoint_records(
+        self,
+        keys: Sequence[Key],
+        mask: int,
+        vel: FloatArray,
+        acc: FloatArray,
+        pos: FloatArray | None,
+    ) -> None:
+        """The messages of :func:`showctl.link.messages.position_target_local_ned`, packed per
+        network in one go (:meth:`Network.send_records`: the same bytes)."""
+        if not keys:
+            return
+        nets = np.fromiter((k[0] for k in keys), dtype=np.int64, count=len(keys))
+        sysids = np.fromiter((k[1] for k in keys), dtype=np.int64, count=len(keys))
+        for n in np.unique(nets).tolist():
+            rows = np.flatnonzero(nets == n)
+            net = self.networks[n]
+            rec = msgs.setpoint_records(
+                sysids[rows], net.setpoint_dtype, vel_ned_m_s=vel[rows],
+                accel_ned_m_s2=acc[rows], pos_ned_m=None if pos is None else pos[rows],
+                type_mask=mask,
+            )  # fmt: skip
+            net.send_records(sysids[rows].tolist(), msgs.SETPOINT_CLASS, rec)
 
     def send_leds(self, keys: Sequence[Key], rgb: npt.NDArray[np.int64]) -> None:
         """LED_CONTROL ``(M, 3)`` colours (0..255) to vehicles whose autopilot has RGB LEDs."""

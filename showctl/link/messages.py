@@ -121,6 +121,36 @@ def position_target_local_ned(
     )  # fmt: skip
 
 
+SETPOINT_CLASS = mav.MAVLink_set_position_target_local_ned_message
+"""The setpoint message (packed many at a time by the connection's ``send_records``)."""
+
+
+def setpoint_records(
+    sysids: Sequence[int] | np.ndarray,
+    dtype: np.dtype,  # type: ignore[type-arg]  # a structured dtype of any fields
+    *,
+    vel_ned_m_s: np.ndarray,
+    accel_ned_m_s2: np.ndarray,
+    pos_ned_m: np.ndarray | None = None,
+    type_mask: int = TYPE_MASK_VELOCITY_ACCEL,
+) -> np.ndarray:
+    """``(M,)`` payload records of :data:`SETPOINT_CLASS` (``dtype`` its wire layout), the
+    messages :func:`position_target_local_ned` builds for ``sysids`` (``(M, 3)`` NED m, m/s,
+    m/s^2; no position: zeros)."""
+    m = len(sysids)
+    rec = np.zeros(m, dtype=dtype)
+    rec["target_system"] = np.asarray(sysids, dtype=np.int64)
+    rec["target_component"] = AUTOPILOT_COMPID
+    rec["coordinate_frame"] = mav.MAV_FRAME_LOCAL_NED
+    rec["type_mask"] = type_mask
+    for k, axis in enumerate("xyz"):
+        if pos_ned_m is not None:
+            rec[axis] = pos_ned_m[:, k]
+        rec["v" + axis] = vel_ned_m_s[:, k]
+        rec["af" + axis] = accel_ned_m_s2[:, k]
+    return rec
+
+
 def setpoints_to_ned(
     vel_show_m_s: np.ndarray, accel_show_m_s2: np.ndarray, heading_deg: float
 ) -> tuple[np.ndarray, np.ndarray]:
