@@ -1,10 +1,22 @@
 """The closed loop, simulated: the show flown by its controller on simulated vehicles.
 
 The same loop as ``simulate`` and ``fly`` (:func:`showctl.sim.closed_loop` driving a
-:class:`showctl.control.FormationController`) runs from the show's initial positions on the
-exact double integrators of :class:`showctl.sim.DoubleIntegratorBackend`, at fly's loop period
-(``DT_S``). Measured on the *true* states after every step: the minimum distance between any two
-drones (with the pair and the time), collisions (pairs closer than ``rho_min``), peak horizontal
+:class:`showctl.control.FormationController`) runs on the exact double integrators of
+:class:`showctl.sim.DoubleIntegratorBackend`, at fly's loop period (``DT_S``).
+
+What is simulated is the **show** phase, from where fly starts the show clock
+(:func:`hold_positions_m`): each drone held over its start slot (``initial``, x and y) at the first
+formation's height ``h_z(0)``, at rest. The takeoff before it is not the controller's: every
+autopilot flies its own takeoff (``fly`` sends each vehicle's takeoff command in waves of slots
+at least ``2 rho_min`` apart, :func:`showctl.flight.placement.takeoff_waves`, climbing at most
+``min(1.5 m/s, effective climb speed)``, then steers it over its slot,
+:mod:`showctl.flight.sequence`); it is checked by the plan check ``takeoff`` (start slots side by
+side, sideways moves below ``safety.min_nav_altitude_m``) and the climb time by ``battery``
+(:mod:`showctl.preflight.plan`). The figures say so (``sim.phase``, :data:`PHASE`) and every
+finding names it.
+
+Measured on the *true* states after every step: the minimum distance between any two drones
+(with the pair and the time), collisions (pairs closer than ``rho_min``), peak horizontal
 and vertical speed, peak commanded acceleration, and the largest closing speed of two drones
 inside the avoidance distance ``d``.
 
@@ -26,7 +38,9 @@ The pair figures (closest pair, collisions, closing speeds) come from
 collision checks, ``safety.min_distance_m`` for the min-distance checks) from
 :func:`showctl.control.safety.safety_thresholds`, and every finding names the one it uses. With
 ``controller.avoidance.method: barrier`` the simulated vehicles have the velocity-loop lag and
-latency the barrier assumes (:class:`showctl.sim.LaggedDoubleIntegratorBackend`).
+latency the barrier assumes (:class:`showctl.sim.LaggedDoubleIntegratorBackend`); ``plant``
+separates the vehicles the law's loop acts through from the response the controller (its
+barrier) assumes (fly's gate: :mod:`showctl.flight.gate`).
 """
 
 from __future__ import annotations
@@ -51,6 +65,22 @@ from showctl.sim.plant import VehicleResponse, make_plant
 
 DT_S = 0.05
 """Loop period of the simulated flight, s (fly's default 20 Hz)."""
+PHASE = ("show, from the start positions at show height (each drone over its start slot at the "
+         "first formation's height, at rest); the takeoff is the autopilots' own, checked by "
+         "'takeoff'")
+"""What the closed loop simulates (``sim.phase`` of the figures)."""
+SIMULATED = "show (from the start positions at show height)"
+"""How every closed-loop finding names what was simulated."""
+
+
+def hold_positions_m(show: Show) -> np.ndarray:
+    """``(N, 3)`` where fly holds the drones when the show clock starts (show frame ENU, m,
+    before ``altitude_m``, which ``simulate`` and preflight leave out): over each start slot
+    (``initial_enu_m`` x, y) at the first formation's height ``h_z(0)``, as
+    :func:`showctl.flight.placement.start_positions_m` (which adds ``altitude_m``)."""
+    start = np.array(show.initial_enu_m, dtype=float)
+    start[:, 2] = np.asarray(show.reference.h(0.0), dtype=float)[:, 2]
+    return start
 
 
 @dataclass(frozen=True)
@@ -273,11 +303,16 @@ def fly_simulated(
     dt_s: float = DT_S,
     duration_s: float | None = None,
     response: VehicleResponse | None = None,
+    plant: VehicleResponse | None = None,
+    start_enu_m: np.ndarray | None = None,
 ) -> FlightStats:
     """Simulate the show's closed loop (perturbed or not) and return its worst cases.
 
     ``response`` is the simulated vehicles' lag and latency (default: none for ``method: apf``,
-    the barrier's assumed ones for ``method: barrier``); the barrier assumes the same.
+    the barrier's assumed ones for ``method: barrier``); the barrier assumes the same. ``plant``
+    (default: ``response``) replaces what the simulated vehicles do, the barrier still assuming
+    ``response``. ``start_enu_m`` ``(N, 3)`` (default :func:`hold_positions_m`: the show phase)
+    is where the drones start, at rest.
 
     Raises
     ------
@@ -292,13 +327,13 @@ def fly_simulated(
     if response is None:
         response = response_for_show(show)
     ctrl = controller_from_show(show, dt_s=dt_s, response=response)
-    start = np.asarray(show.initial_enu_m, dtype=float)
+    start = hold_positions_m(show) if start_enu_m is None else np.asarray(start_enu_m, float)
     if pert.placement_m is not None:
         start = start + pert.placement_m
     av = show.controller.avoidance
     tracker = _Tracker(show.n, safety_thresholds(show).rho_min_m, av.d, dt_s)
-    plant = make_plant(start, dt_s=dt_s, response=response)
-    backend = PerturbedBackend(plant, pert, rng, dt_s, on_step=tracker)
+    vehicles = make_plant(start, dt_s=dt_s, response=response if plant is None else plant)
+    backend = PerturbedBackend(vehicles, pert, rng, dt_s, on_step=tracker)
     dur = float(show.duration_s if duration_s is None else duration_s)
     steps = max(1, int(round(dur / dt_s)))
     closed_loop(ctrl, backend, t0_s=0.0, dt_s=dt_s, steps=steps)
@@ -306,13 +341,14 @@ def fly_simulated(
 
 
 def run_trial(show: Show, spec: MonteCarloSpec, seed: int, dt_s: float,
-              response: VehicleResponse | None, trial: int) -> FlightStats:
+              response: VehicleResponse | None, trial: int,
+              plant: VehicleResponse | None = None) -> FlightStats:
     """Monte Carlo trial ``trial``: its perturbation and noise from
     ``numpy.random.default_rng([seed, trial])`` alone (a job for :func:`showctl.dist.run_jobs`).
     """
     rng = np.random.default_rng([seed, trial])
     pert = spec.draw(show, rng)
-    return fly_simulated(show, pert, rng, dt_s=dt_s, response=response)
+    return fly_simulated(show, pert, rng, dt_s=dt_s, response=response, plant=plant)
 
 
 WorstKey = Literal[
@@ -413,6 +449,7 @@ def closed_loop_checks(
     progress: Callable[[int, int], None] | None = None,
     response: VehicleResponse | None = None,
     cluster: Cluster | None = None,
+    plant: VehicleResponse | None = None,
 ) -> PreflightReport:
     """The nominal simulated flight, and ``trials`` perturbed ones.
 
@@ -440,12 +477,20 @@ def closed_loop_checks(
         Where the trials run (:class:`showctl.dist.Cluster`: in process by default, an
         embedded LocalCluster of worker processes, or an existing scheduler). The findings do
         not depend on it: trial ``k`` depends on ``(seed, k)`` alone.
+    plant
+        What the simulated vehicles do in the loop the law closes, when it differs from
+        ``response`` (which the barrier still assumes): e.g. fly's full-state setpoints, whose
+        model of the vehicle takes the lag out of the law's loop (:mod:`showctl.flight.gate`).
+
+    The flight simulated is the show phase from :func:`hold_positions_m` (module docstring).
 
     Returns
     -------
     PreflightReport
         Checks ``sim_*`` (nominal) and ``mc_*`` (worst over the trials, naming the trial);
-        figures ``sim`` and ``monte_carlo`` (worst of each metric with its trial).
+        figures ``sim`` (with ``phase``: :data:`PHASE`, and ``plant``: the vehicle response
+        simulated in the law's loop, None: ideal) and ``monte_carlo`` (worst of each metric with
+        its trial).
     """
     from showctl.errors import GainError
 
@@ -454,13 +499,14 @@ def closed_loop_checks(
                    "sim_closing_speed"]
     w0 = time.perf_counter()
     try:
-        nominal = fly_simulated(show, dt_s=dt_s, response=response)
+        nominal = fly_simulated(show, dt_s=dt_s, response=response, plant=plant)
     except GainError as exc:
         rep.findings.append(Finding("sim_collision", (), None, None, None,
                                     f"the closed loop cannot be simulated: {exc}"))
         return rep
-    rep.findings += [f for f, _ in _findings(show, nominal, None, "simulated flight")]
+    rep.findings += [f for f, _ in _findings(show, nominal, None, f"simulated {SIMULATED}")]
     rep.figures["sim"] = nominal.as_dict() | {
+        "phase": PHASE, "plant": response if plant is None else plant,
         "dt_s": dt_s, "wall_s": time.perf_counter() - w0,
         "thresholds": safety_thresholds(show)}
     if trials <= 0:
@@ -469,7 +515,8 @@ def closed_loop_checks(
     rep.checks += ["mc_collision", "mc_min_distance", "mc_speed", "mc_accel", "mc_closing_speed"]
     worst: dict[WorstKey, tuple[float, int]] = {}
     stats = run_jobs(
-        run_trial, [(k,) for k in range(trials)], common=(show, spec, seed, dt_s, response),
+        run_trial, [(k, plant) for k in range(trials)],
+        common=(show, spec, seed, dt_s, response),
         cluster=cluster, what="Monte Carlo trial",
         on_done=None if progress is None else (lambda k, _: progress(k, trials)))
     for k, st in enumerate(stats):  # in trial order, whatever order they finished in
@@ -486,7 +533,8 @@ def closed_loop_checks(
                 worst[key] = (val, k)
     seen: set[tuple[CheckId, tuple[int, ...], WorstKey]] = set()
     for k in sorted({tr for _, tr in worst.values()}):
-        for f, wkey in _findings(show, stats[k], k, f"Monte Carlo trial {k} (seed {seed})"):
+        for f, wkey in _findings(show, stats[k], k,
+                                 f"Monte Carlo trial {k} (seed {seed}) of the {SIMULATED}"):
             if worst[wkey][1] != k:  # keep each figure's worst trial only
                 continue
             tag = (f.check, f.drones, wkey)
