@@ -52,12 +52,13 @@ ALL_PAIRS_MAX = 48
 """Up to this many drones the list is every pair (the reference monitor's rule)."""
 
 _GOLDEN = math.pi * (3.0 - math.sqrt(5.0))
+_BIG = 1.7976931348623157e308  # the largest float: |x| <= _BIG is False for inf and NaN
 
 # indices of the float state vector ``fs`` handed in and out of :func:`run_ticks`
 F_RADIUS = 0  # the list's radius at its build, m (-inf: none yet)
 F_BEST = 1  # the monitor's best (smallest) step minimum so far, m
 F_LAST = 2  # the last step minimum, m
-F_MOVED_LIST = 3  # max_i |q_i - lpos_i|^2 now, m^2
+F_MOVED_LIST = 3  # a bound on max_i |q_i - lpos_i| now (sum of the steps' maxima), m
 F_MOVED_STEP = 4  # max_i |q_i - prev_i|^2 now, m^2
 F_SIZE = 5
 
@@ -249,16 +250,25 @@ def _tick(tq: float, dt: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarra
     """
     n = pos.shape[0]
     k1, k2, k3 = gains[0], gains[1], gains[2]
-    moved_list = math.sqrt(fs[F_MOVED_LIST])
-    r_cover = fs[F_RADIUS] - 2.0 * moved_list
+    exact = False
+    r_cover = fs[F_RADIUS] - 2.0 * fs[F_MOVED_LIST]
     if not all_pairs and avoid_on and not r_cover >= av[2]:
-        return 1, 0.0, 0
+        # the bound says no: measure the true displacement before rebuilding
+        fs[F_MOVED_LIST] = math.sqrt(_moved2(pos, lpos))
+        exact = True
+        r_cover = fs[F_RADIUS] - 2.0 * fs[F_MOVED_LIST]
+        if not r_cover >= av[2]:
+            return 1, 0.0, 0
     big_d = 2.0 * math.sqrt(fs[F_MOVED_STEP])
     nc, dmin2 = _pair_pass(pos, vel, pi, pj, avoid_on, av, rho_min, big_d, rep, tan,
                            count, minus, cand)
     thr = max(math.sqrt(dmin2), rho_min) + big_d
     if not all_pairs and not thr <= r_cover:
-        return 1, thr, 0
+        if not exact:
+            fs[F_MOVED_LIST] = math.sqrt(_moved2(pos, lpos))
+            r_cover = fs[F_RADIUS] - 2.0 * fs[F_MOVED_LIST]
+        if not thr <= r_cover:
+            return 1, thr, 0
     ref_into(tq, kt, hold, off, mot, amp, cph, sph, h, hd, hdd)
     for r in range(n):
         for ax in range(3):
@@ -310,51 +320,36 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
             o_h: np.ndarray, o_av: np.ndarray) -> bool:
     """Saturation, the formation figures and effort (into ``fig``: ``[rmax, tracking,
     coherence, mean |u|, max |u|, peak avoidance]``), the recording, conditional integration
-    and the plant. Returns whether the new state is finite."""
+    and the plant. Returns whether the new state is finite.
+
+    Loops are kept simple (one job each, no data-dependent branch where avoidable) so that
+    LLVM vectorises them; maxima of norms are taken on the squares (``sqrt`` is monotone).
+    """
     n = pos.shape[0]
     half_dt2 = 0.5 * dt * dt
-    any_v = False
-    eb0 = 0.0
-    eb1 = 0.0
-    eb2 = 0.0
-    hb0 = 0.0
-    hb1 = 0.0
-    hb2 = 0.0
-    peak2 = 0.0
     for r in range(n):
-        a0 = uc[r, 0] + rep[r, 0] + tan[r, 0]
-        a1 = uc[r, 1] + rep[r, 1] + tan[r, 1]
-        a2 = uc[r, 2] + rep[r, 2] + tan[r, 2]
-        if feedforward:
-            a0 = uc[r, 0] + hdd[r, 0] + rep[r, 0] + tan[r, 0]
-            a1 = uc[r, 1] + hdd[r, 1] + rep[r, 1] + tan[r, 1]
-            a2 = uc[r, 2] + hdd[r, 2] + rep[r, 2] + tan[r, 2]
-        raw[r, 0] = a0
-        raw[r, 1] = a1
-        raw[r, 2] = a2
-        y0, y1, y2, _ = _sat_row(a0, a1, a2, lim[0], lim[1], lim[2])
+        for ax in range(3):
+            if feedforward:
+                raw[r, ax] = uc[r, ax] + hdd[r, ax] + rep[r, ax] + tan[r, ax]
+            else:
+                raw[r, ax] = uc[r, ax] + rep[r, ax] + tan[r, ax]
+            e[r, ax] = pos[r, ax] - h[r, ax]
+    peak2 = 0.0
+    if avoid_on:
+        for r in range(n):
+            p0 = rep[r, 0] + tan[r, 0]
+            p1 = rep[r, 1] + tan[r, 1]
+            p2 = rep[r, 2] + tan[r, 2]
+            peak2 = max(peak2, p0 * p0 + p1 * p1 + p2 * p2)
+    any_v = False
+    for r in range(n):
+        y0, y1, y2, _ = _sat_row(raw[r, 0], raw[r, 1], raw[r, 2], lim[0], lim[1], lim[2])
         acc[r, 0] = y0
         acc[r, 1] = y1
         acc[r, 2] = y2
         _, _, _, ex = _sat_row(vel[r, 0] + y0 * dt, vel[r, 1] + y1 * dt, vel[r, 2] + y2 * dt,
                                lim[3], lim[4], lim[5])
         any_v = any_v or ex
-        e[r, 0] = pos[r, 0] - h[r, 0]
-        e[r, 1] = pos[r, 1] - h[r, 1]
-        e[r, 2] = pos[r, 2] - h[r, 2]
-        eb0 += e[r, 0]
-        eb1 += e[r, 1]
-        eb2 += e[r, 2]
-        hb0 += h[r, 0]
-        hb1 += h[r, 1]
-        hb2 += h[r, 2]
-        if avoid_on:
-            p0 = rep[r, 0] + tan[r, 0]
-            p1 = rep[r, 1] + tan[r, 1]
-            p2 = rep[r, 2] + tan[r, 2]
-            q = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
-            if q > peak2:
-                peak2 = q
     if any_v:  # the velocity limit bit: every row through it, as the reference
         for r in range(n):
             t0 = vel[r, 0] + acc[r, 0] * dt
@@ -366,6 +361,19 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
             acc[r, 0] = y0
             acc[r, 1] = y1
             acc[r, 2] = y2
+    eb0 = 0.0
+    eb1 = 0.0
+    eb2 = 0.0
+    hb0 = 0.0
+    hb1 = 0.0
+    hb2 = 0.0
+    for r in range(n):
+        eb0 += e[r, 0]
+        eb1 += e[r, 1]
+        eb2 += e[r, 2]
+        hb0 += h[r, 0]
+        hb1 += h[r, 1]
+        hb2 += h[r, 2]
     eb0 /= n
     eb1 /= n
     eb2 /= n
@@ -377,33 +385,24 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
     emax = 0.0
     hsum = 0.0
     usum = 0.0
-    umax = 0.0
-    mv_list = 0.0
-    mv_step = 0.0
-    finite = True
+    umax2 = 0.0
     for r in range(n):
         x0 = e[r, 0] - eb0
         y0 = e[r, 1] - eb1
         z0 = e[r, 2] - eb2
         q = x0 * x0 + y0 * y0 + z0 * z0
         dsum += q
-        if q > dmax:
-            dmax = q
-        q = e[r, 0] * e[r, 0] + e[r, 1] * e[r, 1] + e[r, 2] * e[r, 2]
-        if q > emax:
-            emax = q
+        dmax = max(dmax, q)
+        emax = max(emax, e[r, 0] * e[r, 0] + e[r, 1] * e[r, 1] + e[r, 2] * e[r, 2])
         x0 = h[r, 0] - hb0
         y0 = h[r, 1] - hb1
         z0 = h[r, 2] - hb2
         hsum += x0 * x0 + y0 * y0 + z0 * z0
-        a0 = acc[r, 0]
-        a1 = acc[r, 1]
-        a2 = acc[r, 2]
-        u = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-        usum += u
-        if u > umax:
-            umax = u
-        if record:
+        u2 = acc[r, 0] * acc[r, 0] + acc[r, 1] * acc[r, 1] + acc[r, 2] * acc[r, 2]
+        usum += math.sqrt(u2)
+        umax2 = max(umax2, u2)
+    if record:
+        for r in range(n):
             for ax in range(3):
                 o_pos[r, ax] = pos[r, ax]
                 o_vel[r, ax] = vel[r, ax]
@@ -411,18 +410,21 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
                 o_h[r, ax] = h[r, ax]
                 if avoid_on:
                     o_av[r, ax] = rep[r, ax] + tan[r, ax]
-        grow = False
-        if has_k3:  # conditional integration: rows the limits did not change
+    if has_k3:  # conditional integration: rows the limits did not change
+        for r in range(n):
             grow = True
             for ax in range(3):
                 if abs(acc[r, ax] - raw[r, ax]) > 1e-12 * (1.0 + abs(raw[r, ax])):
                     grow = False
-        ml = 0.0
+            if grow:
+                for ax in range(3):
+                    z[r, ax] += (pos[r, ax] - h[r, ax]) * dt
+    mv_step = 0.0
+    finite = True
+    for r in range(n):
         ms = 0.0
         for ax in range(3):
             p = pos[r, ax]
-            if grow:
-                z[r, ax] += (p - h[r, ax]) * dt
             vv = vel[r, ax]
             aa = acc[r, ax]
             prev[r, ax] = p
@@ -430,17 +432,12 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
             v2 = vv + aa * dt
             pos[r, ax] = p2
             vel[r, ax] = v2
-            if not (math.isfinite(p2) and math.isfinite(v2)):
-                finite = False
-            dl = p2 - lpos[r, ax]
-            ml += dl * dl
+            # (a boolean, not a float sum: a float chain across drones is latency bound)
+            finite &= abs(p2) <= _BIG and abs(v2) <= _BIG
             ds = p2 - p
             ms += ds * ds
-        if ml > mv_list:
-            mv_list = ml
-        if ms > mv_step:
-            mv_step = ms
-    fs[F_MOVED_LIST] = mv_list
+        mv_step = max(mv_step, ms)
+    fs[F_MOVED_LIST] += math.sqrt(mv_step)  # the triangle inequality: no pass over lpos
     fs[F_MOVED_STEP] = mv_step
     rmax = math.sqrt(dmax)
     fig[0] = rmax
@@ -448,8 +445,8 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
     s = max(math.sqrt(hsum / n), 1.0)
     fig[2] = max(0.0, 1.0 - math.sqrt(dsum / n) / s)
     fig[3] = usum / n
-    fig[4] = umax
-    fig[5] = peak2
+    fig[4] = math.sqrt(umax2)
+    fig[5] = math.sqrt(peak2)
     return finite
 
 
@@ -483,7 +480,7 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
     covers the frame (the caller uses the reference then)."""
     n = pos.shape[0]
     fs[F_MOVED_STEP] = _moved2(pos, prev)
-    fs[F_MOVED_LIST] = _moved2(pos, lpos) if lpos.shape[0] == n else math.inf
+    fs[F_MOVED_LIST] = math.sqrt(_moved2(pos, lpos)) if lpos.shape[0] == n else math.inf
     rep = np.empty((n, 3))
     tan = np.empty((n, 3))
     minus = np.empty((n, 3))
@@ -503,7 +500,7 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
         nc, dmin2 = _pair_pass(pos, pos, pi, pj, False, av, rho_min, big_d, rep, tan, count,
                                minus, cand)
         thr = max(math.sqrt(dmin2), rho_min) + big_d
-        if all_pairs or thr <= fs[F_RADIUS] - 2.0 * math.sqrt(fs[F_MOVED_LIST]):
+        if all_pairs or thr <= fs[F_RADIUS] - 2.0 * fs[F_MOVED_LIST]:
             nsel, step_min = _select(pos, prev, pi, pj, cand, nc, thr, sel, dist)
             ok_frame = True
             break
@@ -654,7 +651,7 @@ def run_ticks(
         return 0, STOP_NOT_FINITE, nh, pi, pj, lpos, rebuilds
     fs[F_MOVED_STEP] = _moved2(pos, prev)
     if lpos.shape[0] == n:
-        fs[F_MOVED_LIST] = _moved2(pos, lpos)
+        fs[F_MOVED_LIST] = math.sqrt(_moved2(pos, lpos))
     for m in range(nsteps):
         k = k0 + m
         tq = t0 + k * dt

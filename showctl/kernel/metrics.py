@@ -197,7 +197,8 @@ def diameter(e: np.ndarray) -> float:
     Points are taken by decreasing distance ``r_i`` from the centroid; a pair can beat the
     best so far only if ``r_i + r_j`` does (triangle inequality), so the search stops early.
     The start is the pair extreme along the largest-spread axis (a true distance, a lower
-    bound). Small sets (``N <= 256``) use :func:`dense_diameter`, as the reference does.
+    bound), and only the points that can beat it are sorted. Small sets (``N <= 256``) use
+    :func:`dense_diameter`, as the reference does.
     """
     n = e.shape[0]
     if n < 2:
@@ -220,7 +221,6 @@ def diameter(e: np.ndarray) -> float:
         y = e[r, 1] - c1
         z = e[r, 2] - c2
         rad[r] = math.sqrt(x * x + y * y + z * z)
-    order = np.argsort(-rad)
     best2 = 0.0
     for ax in range(3):  # a true pair: the extremes along each axis
         lo = 0
@@ -237,6 +237,19 @@ def diameter(e: np.ndarray) -> float:
         if q > best2:
             best2 = q
     best = math.sqrt(best2)
+    # only points with r_i + max r >= best can be in a better pair: sort those alone
+    rtop = 0.0
+    for r in range(n):
+        rtop = max(rtop, rad[r])
+    keep = np.empty(n, dtype=np.int64)
+    nk = 0
+    for r in range(n):
+        if rad[r] + rtop >= best * (1.0 - 1e-12):
+            keep[nk] = r
+            nk += 1
+    sub = keep[:nk]
+    order = sub[np.argsort(-rad[sub])]
+    n = nk
     for a in range(n):
         i = order[a]
         if rad[i] + rad[order[0]] < best * (1.0 - 1e-12):

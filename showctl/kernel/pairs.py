@@ -2,7 +2,7 @@
 rebuild of a Verlet list costs ``O(N)`` inside the kernel instead of a trip to the KD-tree.
 
 The result is the set :func:`showctl.geometry.close_pairs` returns (pairs at most ``radius_m``
-apart, ``i < j`` in every row), in cell order rather than sorted: the kernels' sums do not
+apart, ``i < j`` in every row), ordered by ``i`` but not by ``j``: the kernels' sums do not
 depend on the order beyond rounding, and the pairs closer than ``rho_min`` found in one frame
 are sorted before they are recorded.
 """
@@ -66,8 +66,8 @@ def _scan(xs: np.ndarray, members: np.ndarray, cnt: np.ndarray, cell: np.ndarray
 
 @njit
 def cell_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``(pi, pj, ok)``: the pairs at most ``radius_m`` apart, ``pi < pj`` (in cell order,
-    not sorted).
+    """``(pi, pj, ok)``: the pairs at most ``radius_m`` apart, ``pi < pj``, ordered by ``pi``
+    (the ``pj`` of one ``pi`` in cell order, not sorted).
 
     ``ok`` is False (and the pairs empty) when the grid would be too large (more than
     ``MAX_CELLS_PER_POINT`` cells per point) or the radius is not a positive finite number:
@@ -135,7 +135,29 @@ def cell_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray
         pi = np.empty(npairs, dtype=np.int64)
         pj = np.empty(npairs, dtype=np.int64)
         _scan(xs, members, cnt, cell, n0, n1, n2, r2, pi, pj)
-    return pi[:npairs].copy(), pj[:npairs].copy(), True
+    return _by_first(pi, pj, npairs, n)
+
+
+@njit
+def _by_first(pi: np.ndarray, pj: np.ndarray, npairs: int, n: int
+              ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The first ``npairs`` pairs ordered by ``pi`` (a counting sort, ``O(P + N)``; the
+    ``pj`` of one ``pi`` stay in cell order): a pass over the list then reads each first
+    drone's row once."""
+    start = np.zeros(n + 1, dtype=np.int64)
+    for p in range(npairs):
+        start[pi[p] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    oi = np.empty(npairs, dtype=np.int64)
+    oj = np.empty(npairs, dtype=np.int64)
+    for p in range(npairs):
+        i = pi[p]
+        q = start[i]
+        oi[q] = i
+        oj[q] = pj[p]
+        start[i] = q + 1
+    return oi, oj, True
 
 
 def close_pairs_fast(pos_m: np.ndarray, radius_m: float) -> np.ndarray:
