@@ -69,7 +69,14 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from showctl.geometry import chord_closest_approach, close_pairs
-from showctl.sim.plant import VehicleResponse, free_response, ramp_response
+from showctl.sim.plant import (
+    VehicleResponse,
+    advance,
+    advance_each,
+    free_response,
+    loss_run_ticks,
+    ramp_response,
+)
 
 if TYPE_CHECKING:
     from showctl.show.model import Show
@@ -85,6 +92,10 @@ DEFAULT_LAG_S = 0.5
 
 DEFAULT_LATENCY_S = 0.1
 """Loop latency the barrier assumes when the show gives none, s (telemetry + link + autopilot)."""
+
+DEFAULT_MAX_AGE_S = 0.5
+"""Oldest state the barrier predicts forward by its age (the model's history it keeps), s;
+an older one is a stale obstacle (fly's ``stale_s`` is the same)."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +173,9 @@ class BarrierParams:
         Extra distance added to ``keep_m`` (for model error, e.g. position noise), m.
     sample_s
         Prediction sampling period, s (the chord's error bound is ``a_max sample_s^2 / 4``).
+    max_age_s
+        Oldest state predicted forward by its age, s; a drone whose state is older is a stale
+        obstacle (not commanded).
     """
 
     keep_m: float
@@ -171,6 +185,7 @@ class BarrierParams:
     response: VehicleResponse = field(default_factory=VehicleResponse)
     margin_m: float = 0.0
     sample_s: float = 0.1
+    max_age_s: float = DEFAULT_MAX_AGE_S
 
     def __post_init__(self) -> None:
         if not self.keep_m > 0:
@@ -179,6 +194,13 @@ class BarrierParams:
                                                 self.max_vertical_accel_m_s2))
         if not (a > 0 and math.isfinite(a)):
             raise ValueError("the barrier needs a finite acceleration limit > 0")
+
+    def hold_s(self, dt_s: float) -> float:
+        """How long each candidate command is checked as held before braking, s: one loop
+        period ``dt_s``, plus the longest run of lost commands allowed for
+        (:func:`showctl.sim.plant.loss_run_ticks` of ``response.loss``) times ``dt_s`` (a
+        vehicle keeps the last command it received, so a brake can be that late)."""
+        return (1 + loss_run_ticks(self.response.loss)) * dt_s
 
     @property
     def accel_bound_m_s2(self) -> float:
@@ -263,6 +285,15 @@ class BarrierFilter:
     over the whole horizon including the step from ``k`` to ``k + 1``. Pairs whose predicted
     paths' bounding boxes are ``keep_m`` apart cannot meet. So ``x_{k+1} in
     S``, and the true trajectory between ``k`` and ``k + 1`` is part of a checked prediction.
+
+    Under loss (telemetry ages): a state measured ``a_i`` seconds ago (``age_s``, at most
+    ``max_age_s``) is predicted to now with the model: ``p + v a_i`` plus the displacement and
+    velocity change the model's own acceleration (the lag's state and the commands that acted)
+    made over those ``a_i`` seconds, kept per tick (:meth:`_predict_by_age`). Under the model that
+    is the state now, exactly, so the induction above holds with every vehicle's state known up
+    to ``max_age_s`` old instead of fresh. Lost commands: the latency predicted with is
+    :meth:`BarrierParams.command_latency_s` (the run of lost commands is a delay, assumed, not
+    proven: a vehicle that keeps its last command acts on it longer than the delay model says).
     """
 
     def __init__(self, params: BarrierParams, n: int) -> None:
@@ -276,6 +307,13 @@ class BarrierFilter:
         self._dt: float | None = None
         self._acc = np.zeros((self.n, 3))
         self._sent: deque[np.ndarray] = deque()
+        self._lat = self.params.response.latency_s
+        self._ghost = (np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
+        self._hist: deque[tuple[np.ndarray, ...]] = deque()
+        self.age_s: np.ndarray | None = None
+        """``(N,)`` ages of the states of the next :meth:`filter` call, s, for a caller that
+        cannot pass ``age_s`` (a simulation loop sets it from a lossy plant); None: fresh."""
+        self.aged_out_drone_ticks = 0
         self.ticks = 0
         self.braking_drone_ticks = 0
         self.unresolved_pair_ticks = 0
@@ -285,9 +323,48 @@ class BarrierFilter:
 
     def _setup(self, dt_s: float) -> None:
         self._dt = float(dt_s)
+        self._lat = self.params.response.latency_s
+        self._hold = self.params.hold_s(self._dt)
         self._nl, self._f = self.params.response.schedule(self._dt)
         zero = np.zeros((self.n, 3))
         self._sent = deque([zero] * (self._nl + 1), maxlen=self._nl + 1)
+        depth = math.ceil(self.params.max_age_s / self._dt - 1e-9) + 1
+        self._hist = deque(maxlen=max(1, depth))
+
+    def _predict_by_age(self, pos: np.ndarray, vel: np.ndarray, age: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """States measured ``age`` ``(N,)`` s ago predicted to now with the model: ``p + v a``
+        plus what the model's acceleration (the *ghost*: the lag's state and the commands acting,
+        integrated from zero every tick) changed over those ``a`` s. Returns ``(pos, vel,
+        known)``; ``known`` is False where the age is beyond the history kept (predicted at
+        constant velocity then)."""
+        dt = self._dt
+        assert dt is not None
+        tau = self.params.response.lag_s
+        a = np.nan_to_num(np.asarray(age, dtype=float), nan=np.inf, posinf=np.inf)
+        a = np.maximum(a, 0.0)
+        j = np.ceil(a / dt - 1e-9)
+        known = j <= len(self._hist)
+        gp, gv, _ = self._ghost
+        if len(self._hist) == 0 or not np.any(known & (a > 0)):
+            return pos + vel * np.where(np.isfinite(a), a, 0.0)[:, None], vel, known
+        jj = np.where(known, j, 0).astype(np.intp)
+        # the ghost at each tick start, newest first (index 0 is now)
+        hp = np.stack([gp] + [h[0] for h in reversed(self._hist)])
+        hv = np.stack([gv] + [h[1] for h in reversed(self._hist)])
+        ha = np.stack([self._ghost[2]] + [h[2] for h in reversed(self._hist)])
+        old = np.stack([gp] + [h[3] for h in reversed(self._hist)])
+        cur = np.stack([gp] + [h[4] for h in reversed(self._hist)])
+        rows = np.arange(self.n)
+        s = np.where(known, jj * dt - a, 0.0)  # from that tick's start to the measurement
+        f = self._f
+        p0, v0, a0 = advance_each(hp[jj, rows], hv[jj, rows], ha[jj, rows], old[jj, rows],
+                                  np.minimum(s, f), tau)
+        p0, v0, _ = advance_each(p0, v0, a0, cur[jj, rows], np.maximum(s - f, 0.0), tau)
+        hh = np.where(known, a, np.where(np.isfinite(a), a, 0.0))[:, None]
+        dv = np.where(known[:, None], gv - v0, 0.0)
+        dp = np.where(known[:, None], gp - p0 - v0 * hh, 0.0)
+        return pos + vel * hh + dp, vel + dv, known
 
     def _brake_accel_limit(self, d: np.ndarray) -> np.ndarray:
         """Largest acceleration magnitude the limits allow along unit rows ``d``, m/s^2."""
@@ -328,6 +405,7 @@ class BarrierFilter:
         accel_enu_m_s2: np.ndarray,
         dt_s: float,
         fresh: np.ndarray | None = None,
+        age_s: np.ndarray | None = None,
     ) -> np.ndarray:
         """Filter one tick of commands; returns the accelerations to send ``(N, 3)`` m/s^2.
 
@@ -343,12 +421,17 @@ class BarrierFilter:
             ``(N,)`` bool: drones with a fresh state that the filter may command. The others
             (stale, inactive) are obstacles predicted forward with the commands already sent
             and none after (they drift); rows that are not finite are no obstacles at all.
+        age_s
+            ``(N,)`` age of each state, s (telemetry age: the time since its sample; default
+            the attribute ``age_s``, else all fresh). Each state is predicted to now with the
+            model (:meth:`_predict_by_age`); a drone older than ``max_age_s`` is a stale
+            obstacle.
         """
         if self._dt is None or abs(dt_s - self._dt) > 1e-12:
             self._setup(dt_s)
         p = self.params
         dt = float(dt_s)
-        tau, lat = p.response.lag_s, p.response.latency_s
+        tau, lat = p.response.lag_s, self._lat
         n = self.n
         pos = np.asarray(pos_enu_m, dtype=float)
         vel = np.asarray(vel_enu_m_s, dtype=float)
@@ -357,6 +440,13 @@ class BarrierFilter:
         fr = finite if fresh is None else (np.asarray(fresh, dtype=bool) & finite)
         pos = np.where(finite[:, None], pos, 0.0)
         vel = np.where(finite[:, None], vel, 0.0)
+        ages = self.age_s if age_s is None else age_s
+        if ages is not None:  # telemetry ages: the states predicted to now (the model's)
+            age = np.asarray(ages, dtype=float)
+            pos, vel, known = self._predict_by_age(pos, vel, age)
+            old_ = finite & ~(known & (age <= p.max_age_s))
+            self.aged_out_drone_ticks += int(np.count_nonzero(old_ & fr))
+            fr = fr & ~old_
         a0 = self._acc
         # commands in flight: sent[-1 - m] (sent m + 1 ticks ago) acts on
         # [L - (m + 1) dt, L - m dt), clipped to the future
@@ -370,7 +460,9 @@ class BarrierFilter:
         vm_max = float(np.sqrt(np.square(v_eff).sum(axis=1)).max(initial=0.0))
         a_b_min = float(self._brake_accel_limit(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]))
                         .min())
-        t_end = lat + 2.0 * dt + (vm_max + p.accel_bound_m_s2 * dt) / a_b_min + dt
+        hold = self._hold  # dt, or longer under loss (BarrierParams.hold_s)
+        t_end = (lat + 2.0 * dt + (hold - dt) + (vm_max + p.accel_bound_m_s2 * hold) / a_b_min
+                 + dt)
         step = p.sample_s  # chord error bound a_max step^2 / 4, the same every tick
         theta = _sample_times(t_end, step, tau)
         ns = len(theta)
@@ -383,11 +475,11 @@ class BarrierFilter:
                 xs.append(pend[-1 - m])
         base_c = np.stack(cols, axis=1)  # (S, m)
         base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)  # (S, N, 3)
-        cand = _pulse(theta, lat, dt, tau)  # (S,)
-        plan_n, _ = self._plan(v_eff + u_nom * dt, lat + dt, theta, dt)
+        cand = _pulse(theta, lat, hold, tau)  # (S,)
+        plan_n, _ = self._plan(v_eff + u_nom * hold, lat + hold, theta, dt)
         own = cand[:, None, None] * u_nom[None, :, :]
         u_alt = u_nom @ _TURN_RIGHT  # the nominal turned 90 degrees right (seen from above)
-        plan_a, _ = self._plan(v_eff + u_alt * dt, lat + dt, theta, dt)
+        plan_a, _ = self._plan(v_eff + u_alt * hold, lat + hold, theta, dt)
         traj = np.empty((3, ns, n, 3))  # [nominal then brake, turned then brake, brake now]
         np.add(base, own, out=traj[0])
         traj[0] += plan_n
@@ -488,6 +580,13 @@ class BarrierFilter:
             a = cur + (a - cur) * math.exp(-(dt - f) / tau)
             self._acc = np.where(finite[:, None], a, 0.0)
         self._sent.append(out)
+        # the ghost (the model's acceleration integrated from zero) over this tick
+        gp, gv, ga = self._ghost
+        old, cur = np.nan_to_num(old), np.nan_to_num(cur)
+        self._hist.append((gp, gv, ga, old, cur))
+        if self._f > 0.0:
+            gp, gv, ga = advance(gp, gv, ga, old, self._f, tau)
+        self._ghost = advance(gp, gv, ga, cur, dt - self._f, tau)
         dmin_sent = float(d_sent.min(initial=math.inf))
         self.ticks += 1
         self.braking_drone_ticks += int(brake.sum())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,6 +27,8 @@ from showctl.preflight.closed_loop import closed_loop_checks
 from showctl.show import Show, load_show, load_show_dict
 from showctl.show.schema import AvoidanceModel
 from showctl.sim import LaggedDoubleIntegratorBackend, Setpoints, VehicleResponse, simulate
+from showctl.sim.loop import closed_loop
+from showctl.sim.plant import loss_run_ticks, make_plant
 
 SHOWS = Path(__file__).resolve().parents[2] / "shows"
 A_MAX = 4.0
@@ -145,6 +148,110 @@ def test_a_stale_vehicle_is_an_obstacle_predicted_forward() -> None:
     vel = np.array([[0.0, 0, 0], [-5.0, 0, 0]])
     f.filter(pos, vel, np.zeros((2, 3)), 0.05, fresh=stale)
     assert f.last is not None and f.last.unresolved_pairs == 1
+
+
+def test_loss_run_ticks_is_the_p999_run_of_lost_packets() -> None:
+    assert [loss_run_ticks(x) for x in (0.0, 0.001, 0.05, 0.1, 0.2, 0.5)] == [0, 0, 2, 2, 4, 9]
+    for loss in (0.01, 0.03, 0.2, 0.37, 0.8):
+        m = loss_run_ticks(loss)  # a run longer than m follows a packet with p <= 1e-3
+        assert loss ** (m + 1) <= 1e-3 < loss**m
+
+
+def test_a_state_predicted_by_its_age_is_the_state_now() -> None:
+    """States handed over 0 to 9 ticks late (and between ticks): the filter's prediction by age
+    is the plant's state now, to rounding, and the pack keeps rho_min on those old states."""
+    rng = np.random.default_rng(7)
+    n, dt, lag, lat = 6, 0.05, 0.5, 0.1
+    pos = np.stack([np.cos(np.arange(n)), np.sin(np.arange(n)), np.zeros(n)], 1) * 5.0
+    filt = BarrierFilter(barrier_params(keep_m=1.0, max_accel_m_s2=A_MAX, lag_s=lag,
+                                        latency_s=lat), n)
+    fine = 5  # the plant at dt / 5, so states exist between the loop's ticks
+    plant = LaggedDoubleIntegratorBackend(pos, dt_s=dt / fine, response=VehicleResponse(lag, 0.0))
+    hist: list[tuple[np.ndarray, np.ndarray]] = []
+    pend = [np.zeros((n, 3))] * (round(lat / dt) + 1)  # the latency, in loop ticks
+    low, worst = math.inf, 0.0
+    for k in range(160):
+        for _ in range(fine):
+            hist.append(plant.states())
+            plant.send(Setpoints(pend[0], np.zeros((n, 3))))
+        p_now, v_now = plant.states()
+        late = rng.integers(0, min(len(hist), 9 * fine + 1), size=n)  # 0..0.45 s
+        p = np.stack([hist[-late[i]][0][i] if late[i] else p_now[i] for i in range(n)])
+        v = np.stack([hist[-late[i]][1][i] if late[i] else v_now[i] for i in range(n)])
+        age = late * dt / fine
+        if k > 10:
+            pp, vv, known = filt._predict_by_age(p, v, age)
+            assert known.all()
+            worst = max(worst, float(np.abs(pp - p_now).max()), float(np.abs(vv - v_now).max()))
+        to = -p_now + rng.normal(0.0, 0.5, size=(n, 3))  # all to the centre at full acceleration
+        u = A_MAX * to / np.linalg.norm(to, axis=1, keepdims=True)
+        v_n = np.linalg.norm(v_now, axis=1, keepdims=True)
+        u = np.where(v_n > V_MAX, -A_MAX * v_now / np.maximum(v_n, 1e-12), u)
+        pend = [*pend[1:], filt.filter(p, v, u, dt, age_s=age)]
+        i, j = np.triu_indices(n, 1)
+        low = min(low, float(np.linalg.norm(p_now[i] - p_now[j], axis=1).min()))
+    assert worst < 1e-9
+    assert low >= 1.0 and filt.braking_drone_ticks > 0 and filt.unresolved_pair_ticks == 0
+    # older than max_age_s (or than the history kept, as in the first ticks): a stale obstacle
+    before = filt.aged_out_drone_ticks
+    filt.filter(p, v, u, dt, age_s=np.full(n, 0.6))
+    assert filt.aged_out_drone_ticks == before + n
+    assert filt.last is not None and not (filt.last.braking.any() or filt.last.turned.any())
+
+
+def _swap_on_a_lossy_link(loss: float, ages: bool, dt: float = 0.05) -> tuple[float, Any]:
+    show = load_show(SHOWS / "antipodal_12_barrier.yaml")
+    resp = VehicleResponse(0.55, 0.1, loss=loss, seed=0)
+    ctrl = controller_from_show(show, dt_s=dt, response=resp)
+    plant = make_plant(np.asarray(show.initial_enu_m, float), dt_s=dt, response=resp, lossy=True)
+    assert ctrl.safety_filter is not None
+    filt = ctrl.safety_filter
+
+    class Link:
+        def states(self) -> tuple[np.ndarray, np.ndarray]:
+            if ages:
+                filt.age_s = plant.age_s
+            return plant.states()
+
+        def send(self, sp: Setpoints) -> None:
+            plant.send(sp)
+            q = plant.true_states()[0]
+            d = np.linalg.norm(q[:, None] - q[None], axis=2)
+            low[0] = min(low[0], float(d[np.triu_indices(len(q), 1)].min()))
+
+    low = [math.inf]
+    closed_loop(ctrl, Link(), t0_s=0.0, dt_s=dt, steps=round(float(show.duration_s) / dt))
+    return low[0], plant
+
+
+def test_the_swap_keeps_rho_min_with_20_percent_loss_when_ages_are_known() -> None:
+    """The antipodal swap at 8 m/s and 4 m/s^2 on the lossy lagged plant (20 % of the
+    observations and of the commands lost): the filter, told each state's age, keeps rho_min."""
+    low, plant = _swap_on_a_lossy_link(0.2, ages=True)
+    assert plant.observations_lost > 0 and plant.commands_lost > 0
+    assert low >= 1.0, low
+
+
+def test_the_lossy_plant_is_seeded_and_its_truth_is_apart_from_what_it_reports() -> None:
+    resp = VehicleResponse(0.5, 0.1, loss=0.3, seed=4)
+    p0 = np.zeros((5, 3))
+    runs = []
+    for _ in range(2):
+        plant = LaggedDoubleIntegratorBackend(p0, dt_s=0.05, response=resp, lossy=True)
+        ages = []
+        for k in range(40):
+            plant.send(Setpoints(np.full((5, 3), 1.0 if k < 20 else -1.0), np.zeros((5, 3))))
+            ages.append(plant.age_s.copy())
+        runs.append((plant.states()[0].copy(), plant.true_states()[0].copy(), np.array(ages)))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])  # seeded
+    obs, truth, ages = runs[0]
+    assert ages.max() > 0 and not np.array_equal(obs, truth)
+    stale = ages[-1] > 0
+    assert np.array_equal(obs[~stale], truth[~stale])
+    # the loss counts only when asked for: the same response without `lossy` is a perfect link
+    plain = make_plant(p0, dt_s=0.05, response=resp)
+    plain.send(Setpoints(np.ones((5, 3)), np.zeros((5, 3))))
+    assert plain.states()[0] is plain.true_states()[0]
 
 
 def test_thresholds_name_rho_min_and_min_distance() -> None:
