@@ -20,11 +20,12 @@ each figure beside its baseline from the same run:
 * ``ten_minute_show``: ``benchmarks/bench_preflight.py``'s 1000-drone, 10-minute show simulated
   at 50 Hz whole with the kernels, and its first minute with numpy (times 10 for the baseline);
 * memory: peak traced allocation (tracemalloc, numpy side; the kernels' own scratch is listed
-  as ``kernel_scratch_bytes_per_drone``) per drone.
+  as ``kernel_scratch_bytes_per_drone``) per drone;
+* ``first_run``: a fresh process with an empty numba cache (what CI pays) against one with
+  the cache written.
 
-Wall clock is best of repeats on a shared machine; process CPU time discounts waiting for a
-core. The first compilation (empty numba cache) is measured by ``docs/performance.md``'s
-command, not here. Prints one JSON object.
+Wall clock is best of repeats on a shared machine; the thread's CPU time discounts waiting
+for a core. Prints one JSON object.
 
 Run: ``python benchmarks/bench_sim.py [--quick]``.
 """
@@ -168,6 +169,44 @@ def peak_memory(show: Any, steps: int, dt: float, kernel: str = "numba") -> int:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return int(peak)
+
+
+def kernel_scratch_per_drone(show: Any) -> float:
+    """Bytes per drone the compiled run holds outside tracemalloc's view (numba's allocator):
+    fourteen ``(N, 3)`` float64 arrays (state copies, reference, law terms, scratch), one int64
+    per drone, and five 8-byte entries (pair, candidate, selection, distance) per listed pair,
+    the list being the one built at the start (radius ``d`` + two skins)."""
+    from showctl.kernel.pairs import cell_pairs
+
+    av = show.raw["controller"]["avoidance"]
+    pos = np.ascontiguousarray(show.initial_enu_m, dtype=float)
+    pi, _, _ = cell_pairs(pos, float(av["d"]) + 2.0)
+    return 14 * 3 * 8 + 8 + 5 * 8 * len(pi) / show.n
+
+
+def compile_figures() -> dict[str, float]:
+    """The first run on a machine (empty numba cache) against a warm one, in fresh processes:
+    ``simulate`` of a 100-drone grid (every compiled function of the loop)."""
+    import subprocess
+    import tempfile
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    code = ("import time; t = time.perf_counter(); c = time.process_time(); "
+            f"import sys; sys.path.insert(0, {here!r}); from bench_sim import grid_show; "
+            "from showctl.sim import simulate; simulate(grid_show(100), duration_s=0.2, "
+            "kernel='numba'); print(time.perf_counter() - t, time.process_time() - c)")
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("empty_cache", "warm_cache"):
+            res = subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                 capture_output=True, text=True)
+            wall, cpu = (float(v) for v in res.stdout.split()[-2:])
+            out[f"{label}_wall_s"] = wall
+            out[f"{label}_cpu_s"] = cpu
+    out["compile_wall_s"] = out["empty_cache_wall_s"] - out["warm_cache_wall_s"]
+    out["compile_cpu_s"] = out["empty_cache_cpu_s"] - out["warm_cache_cpu_s"]
+    return out
 
 
 def barrier_figures(apf: dict[str, float], bar: dict[str, float], n: int) -> dict[str, float]:
@@ -346,8 +385,7 @@ def main() -> None:
         mem_steps = 20
         row["peak_traced_memory_bytes"] = peak_memory(show, mem_steps, dt)
         row["peak_traced_memory_bytes_per_drone"] = row["peak_traced_memory_bytes"] / n
-        # untraced (numba's allocator): the block's fourteen (N, 3) float64 buffers
-        row["kernel_scratch_bytes_per_drone"] = 14 * 3 * 8
+        row["kernel_scratch_bytes_per_drone"] = kernel_scratch_per_drone(show)
         if n <= 5000:
             loop = time_loop(show, st, dt, max(1, reps // 4))
             row |= {
@@ -400,6 +438,7 @@ def main() -> None:
     out["meets_growth_target"] = out["growth"]["growth_exponent_cpu"] <= 1.1
     out["ten_minute_show"] = ten_minute_show(args.quick)
     out["crossing_100"] = crossing_figures(dt, 1 if args.quick else 2)
+    out["first_run"] = compile_figures()
     print(dumps_json(out))
 
 
