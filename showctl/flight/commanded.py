@@ -46,7 +46,6 @@ import numpy.typing as npt
 from showctl.control.law import LimitParams, saturate
 from showctl.control.safety import BarrierFilter, BarrierParams
 from showctl.frames import show_to_ned
-from showctl.link import messages as msgs
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -385,20 +384,22 @@ class Fleetlike(Protocol):
 
     vehicles: Any
 
-    def send(self, key: Any, msg: Any) -> bool: ...
-
     def send_setpoints(self, keys: Any, vel_ned_m_s: FloatArray, accel_ned_m_s2: FloatArray,
                        kind: str) -> None: ...
+
+    def send_full_state(self, keys: Any, pos_ned_m: FloatArray, vel_ned_m_s: FloatArray,
+                        accel_ned_m_s2: FloatArray) -> None: ...
 
 
 class FullStateSender:
     """Streams :class:`FullStateSetpoints` to the vehicles (the fleet's I/O, nothing else).
 
-    Full-state drones get SET_POSITION_TARGET_LOCAL_NED type_mask 3072 in their own local NED
-    frame: ``pos_ned = show_to_ned(p - offset_show_m)`` (the vehicle's frozen offset), velocity
-    and acceleration rotated. A fleet with its own ``send_full_state(keys, pos_ned, vel_ned,
-    acc_ned)`` (MAVSDK) carries them itself. Held drones (and any without an offset) get a zero
-    velocity setpoint, as in the other modes.
+    Full-state drones get position + velocity + acceleration in their own local NED frame:
+    ``pos_ned = show_to_ned(p - offset_show_m)`` (the vehicle's frozen offset), velocity and
+    acceleration rotated, through the fleet's ``send_full_state(keys, pos_ned, vel_ned,
+    acc_ned)`` (``Fleet``: SET_POSITION_TARGET_LOCAL_NED type_mask 3072; MAVSDK:
+    ``Offboard.set_position_velocity_acceleration_ned``). Held drones (and any without an
+    offset) get a zero velocity setpoint, as in the other modes.
     """
 
     def __init__(self, fleet: Fleetlike, keys: list[Any], heading_deg: float) -> None:
@@ -428,15 +429,7 @@ class FullStateSender:
             p = pos_ned[idx]
             v = np.nan_to_num(show_to_ned(sp.vel_enu_m_s[idx], h))
             a = np.nan_to_num(show_to_ned(sp.accel_enu_m_s2[idx], h))
-            own = getattr(self.fleet, "send_full_state", None)
-            if own is not None:
-                own(keys, p, v, a)
-            else:
-                pl, vl, al = p.tolist(), v.tolist(), a.tolist()
-                for r, key in enumerate(keys):
-                    self.fleet.send(key, msgs.position_target_local_ned(
-                        key[1], pos_ned_m=pl[r], vel_ned_m_s=vl[r], accel_ned_m_s2=al[r],
-                        type_mask=msgs.TYPE_MASK_POS_VEL_ACCEL))
+            self.fleet.send_full_state(keys, p, v, a)
         if hold.any():
             keys = [self.keys[k] for k in np.flatnonzero(hold).tolist()]
             z = np.zeros((len(keys), 3))

@@ -25,7 +25,6 @@ from showctl.flight.commanded import (
     trim_times_s,
 )
 from showctl.flight.show_loop import full_state_setpoints
-from showctl.link import messages as msgs
 from showctl.link.autopilots import ardupilot, px4
 from showctl.show import load_show
 from showctl.sim import simulate
@@ -142,15 +141,14 @@ class _Fleet:
     def __init__(self, offsets):
         self.vehicles = {(0, i + 1): SimpleNamespace(offset_show_m=o) for i, o in
                          enumerate(offsets)}
-        self.sent = []
+        self.full = []
         self.velocity = []
-
-    def send(self, key, msg):
-        self.sent.append((key, msg))
-        return True
 
     def send_setpoints(self, keys, vel, acc, kind):
         self.velocity.append((list(keys), vel.copy(), kind))
+
+    def send_full_state(self, keys, pos, vel, acc):
+        self.full.append((list(keys), pos.copy(), vel.copy(), acc.copy()))
 
 
 def test_sender_maps_the_show_frame_into_each_vehicles_own_local_ned():
@@ -167,27 +165,33 @@ def test_sender_maps_the_show_frame_into_each_vehicles_own_local_ned():
         full=np.array([True, True, False]), resynced=np.zeros(n, dtype=bool),
     )
     sender.send(sp, np.array([True, True, True]))
-    assert len(fleet.sent) == 1  # vehicle 2 has no offset, vehicle 3 is held
-    key, m = fleet.sent[0]
-    assert key == (0, 1) and m.type_mask == msgs.TYPE_MASK_POS_VEL_ACCEL == 3072
-    assert m.coordinate_frame == 1  # MAV_FRAME_LOCAL_NED
+    # one call for the one full-state vehicle: vehicle 2 has no offset, vehicle 3 is held
+    # (Fleet.send_full_state's type_mask 3072 messages are tests/link's)
+    assert len(fleet.full) == 1
+    keys_sent, p, v, a = fleet.full[0]
+    assert keys_sent == [(0, 1)]
     # show (2, 1, 5) with heading 90: 2 m south, 1 m east, 5 m up
-    assert [m.x, m.y, m.z] == pytest.approx([-2.0, 1.0, -5.0])
-    assert [m.vx, m.vy, m.vz] == pytest.approx([-1.0, 0.0, 0.0])
-    assert [m.afx, m.afy, m.afz] == pytest.approx([0.0, 1.0, -0.5])
+    assert p[0].tolist() == pytest.approx([-2.0, 1.0, -5.0])
+    assert v[0].tolist() == pytest.approx([-1.0, 0.0, 0.0])
+    assert a[0].tolist() == pytest.approx([0.0, 1.0, -0.5])
     held_keys, vel, kind = fleet.velocity[0]
     assert held_keys == [(0, 2), (0, 3)] and kind == "velocity" and not vel.any()
 
 
-def test_sender_uses_the_fleets_own_full_state_setpoint():
-    got = []
+def test_both_fleets_carry_full_state_setpoints():
+    # the one path for every backend: Fleet (MAVLink type_mask 3072) and MAVSDK's fleet (its
+    # own full-state offboard setpoint) have the method FullStateSender calls
+    from showctl.link.fleet import Fleet
+    from showctl.link.mavsdk import MavsdkFleet
+
+    assert callable(Fleet.send_full_state)
+    assert MavsdkFleet.send_full_state is not Fleet.send_full_state  # its own offboard call
     fleet = _Fleet([np.zeros(3)])
-    fleet.send_full_state = lambda keys, p, v, a: got.append((keys, p, v, a))
     sp = FullStateSetpoints(np.array([[1.0, 2.0, 3.0]]), np.zeros((1, 3)), np.zeros((1, 3)),
                             np.zeros((1, 3)), np.zeros((1, 3)), np.array([True]),
                             np.array([False]))
     FullStateSender(fleet, list(fleet.vehicles), 0.0).send(sp, np.array([True]))
-    assert not fleet.sent and got[0][1].tolist() == [[2.0, 1.0, -3.0]]
+    assert fleet.full[0][1].tolist() == [[2.0, 1.0, -3.0]] and not fleet.velocity
 
 
 def _fly_lagged(show_file: Path, lag_s: float, lead_s: float, *, barrier: bool = False,
