@@ -61,8 +61,11 @@ def run_export(*, show_path: Path, fmt: str, out: Path, fps: float = 4.0) -> str
     res = export_show(show, fmt, out, fps=fps)
     if isinstance(res, CsvExport):
         return f"{out}: Skybrush CSV, {res.drones} drones, {res.rows} rows each ({fps:g} per s)"
+    lights = (f"colours read back equal at {res.light_checks} instants" if not res.light_mismatches
+              else f"colours read back differ at {res.light_mismatches} (instant, drone) pairs "
+                   f"of {res.light_checks} instants")
     return (f"{out}: Skybrush .skyc, {res.drones} drones, {res.segments} Bezier segments each, "
-            f"fit within {res.max_fit_error_m * 1000:.2f} mm of the planned positions")
+            f"fit within {res.max_fit_error_m * 1000:.2f} mm of the planned positions; {lights}")
 
 
 @app.command("import")

@@ -29,12 +29,29 @@ The program starts black at t = 0 and holds its last colour after it ends.
 
 A drone's colours are held as :class:`LightPieces`: contiguous pieces over which the colour is
 constant or a linear fade. showctl's ``lights:`` keys (a colour per key, the same times and fades
-for every drone) give such pieces exactly, and pieces give keys exactly whenever all drones
-change at the same instants (always so for programs written by :func:`encode`).
+for every drone, and blinks: lit for ``on_s`` at the start of every ``period_s`` from the key to
+the next, black for the rest, also through a fade) give such pieces exactly: every blink edge is a
+piece boundary, a fade that blinks is cut into its lit parts. Pieces give keys exactly whenever
+all drones change at the same instants (always so for programs written by :func:`encode`).
+
+Export resolution
+-----------------
+Durations are whole 20 ms frames. A boundary off the frame grid is moved to the frame on the side
+that keeps every 0.25 s sample (the interchange's comparison grid) on the side it was on, so the
+colour at every such sample is unchanged; boundaries on the grid stay exactly where they are.
+Colours are bytes: a fade's ends are the bytes nearest the show's fade at its frames, chosen so
+that it plays the show's byte colour at the 0.25 s samples it spans and at its start.
+:func:`encode_show` then reads every program back as the importer does and compares it with
+the show at every 0.25 s sample and every boundary on the grid; a fade that still reads a byte
+off somewhere (its ends off the grid, cut by a blink between bytes, or ending in a jump, which
+the import writes as a 1 ms ramp) is written *pinned*: the show's colour held for the frame of
+each sample, linear fades between.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +66,12 @@ END, NOP, SLEEP, WAIT_UNTIL = 0x00, 0x01, 0x02, 0x03
 SET_COLOR, SET_GRAY, SET_BLACK, SET_WHITE = 0x04, 0x05, 0x06, 0x07
 FADE_TO_COLOR, FADE_TO_GRAY, FADE_TO_BLACK, FADE_TO_WHITE = 0x08, 0x09, 0x0A, 0x0B
 LOOP_BEGIN, LOOP_END, SET_PYRO, SET_PYRO_ALL = 0x0C, 0x0D, 0x14, 0x15
+
+ColourAt = Callable[[float], np.ndarray]
+"""``f(t_s) -> (3,)`` one drone's byte colour in the show at time ``t_s``."""
+
+SAMPLE_S = 0.25
+"""The comparison grid the frame rounding keeps every sample of (see the module docstring), s."""
 
 MAX_STEPS = 5_000_000
 """Most commands one program may execute (a guard against endless loops)."""
@@ -131,14 +154,120 @@ def _varuint(value: int) -> bytes:
             return bytes(out)
 
 
-def encode(p: LightPieces) -> bytes:
-    """Bytecode of one drone's pieces (times rounded to 20 ms frames); ends with END."""
+def frame_of(t_s: float) -> int:
+    """The frame (20 ms) a piece boundary at ``t_s`` is written at: the nearest one on the grid,
+    else the neighbour that keeps every :data:`SAMPLE_S` sample on its side of the boundary."""
+    f = float(t_s) * FPS
+    r = round(f)
+    if abs(f - r) < 1e-6:
+        return int(r)
+    lo, hi = math.floor(f), math.ceil(f)
+    step = SAMPLE_S * FPS
+    s = math.ceil(lo / step - 1e-9) * step  # the first sample at or after frame lo
+    if s <= hi + 1e-9:  # a sample in [lo, hi]: before the boundary it must stay before
+        return int(hi if s < f else lo)
+    return int(r)
+
+
+TIE_MARGIN = 0.05
+"""A played fade's value must be this far inside its byte's rounding interval at the checked
+instants, so that the importer's arithmetic (another order of the same float operations) rounds
+it to the same byte (a value at .5 goes either way)."""
+
+
+def _byte_ends(t0: float, t1: float, f0: int, f1: int, c0: np.ndarray, c1: np.ndarray,
+               colour_at: ColourAt | None) -> tuple[np.ndarray, np.ndarray]:
+    """Byte colours ``(a, b)`` of a fade from ``c0`` at ``t0`` to ``c1`` at ``t1`` (s), written
+    over frames ``[f0, f1]``: per channel, about the show's fade at the frames, the pair within one
+    byte whose played fade stays closest to the show's byte colour (``colour_at``, else the
+    rounded fade) at its start and at the 0.25 s samples it spans."""
+    lo, hi = f0 / FPS, f1 / FPS
+    slope = (c1 - c0) / (t1 - t0)
+    a0 = np.clip(np.rint(c0 + (lo - t0) * slope), 0, 255)
+    b0 = np.clip(np.rint(c0 + (hi - t0) * slope), 0, 255)
+    if f1 <= f0:
+        return a0.astype(int), b0.astype(int)
+    first = math.ceil(max(t0, lo) / SAMPLE_S - 1e-9) * SAMPLE_S
+    ts = np.arange(first, min(t1, hi) - 1e-9, SAMPLE_S).tolist()
+    if lo <= t0 < hi:
+        ts.append(t0)
+    if not ts:
+        return a0.astype(int), b0.astype(int)
+    t = np.asarray(ts)
+    if colour_at is not None:
+        want = np.stack([np.asarray(colour_at(float(x)), dtype=float) for x in ts])
+    else:
+        want = np.rint(c0[None, :] + (t - t0)[:, None] * slope[None, :])
+    w = (t - lo) / (hi - lo)
+    a, b = a0.copy(), b0.copy()
+    for ch in range(3):
+        best: tuple[float, float, float] | None = None
+        for da in (0, -1, 1):
+            for db in (0, -1, 1):
+                x, y = a0[ch] + da, b0[ch] + db
+                if not (0 <= x <= 255 and 0 <= y <= 255):
+                    continue
+                worst = float(np.max(np.abs((1.0 - w) * x + w * y - want[:, ch])))
+                if best is None or worst < best[0] - 1e-9:
+                    best = (worst, x, y)
+        assert best is not None
+        a[ch], b[ch] = best[1], best[2]
+    return a.astype(int), b.astype(int)
+
+
+def _pinned(out: bytearray, t0: float, t1: float, f0: int, f1: int, a: np.ndarray,
+            b: np.ndarray, colour_at: ColourAt | None, c0: np.ndarray, c1: np.ndarray) -> None:
+    """A fade written pinned: the show's byte colour held for the frame of each 0.25 s sample
+    (and of its start when that is on the grid), linear fades between, so it reads back exactly
+    at those instants whatever the rounding of frames and bytes."""
+    pins: list[tuple[int, np.ndarray]] = []
+    first = math.ceil(t0 / SAMPLE_S - 1e-9) * SAMPLE_S
+    times = np.arange(first, t1 - 1e-9, SAMPLE_S).tolist()
+    if abs(t0 * FPS - round(t0 * FPS)) < 1e-6 and (not times or times[0] > t0 + 1e-9):
+        times.insert(0, t0)
+    for t in times:
+        k = math.floor(t * FPS + 1e-6)
+        if not f0 <= k < f1 or (pins and pins[-1][0] >= k):
+            continue
+        if colour_at is not None:
+            v = np.asarray(colour_at(float(t)), dtype=float)
+        else:
+            v = np.rint(c0 + (t - t0) / (t1 - t0) * (c1 - c0))
+        pins.append((k, np.clip(v, 0, 255).astype(int)))
+    pos = f0
+    cur = a
+    if not pins or pins[0][0] > f0:
+        out += bytes([SET_COLOR, *a.tolist()]) + _varuint(0)
+    for k, v in pins:
+        if k > pos:
+            out += bytes([FADE_TO_COLOR, *v.tolist()]) + _varuint(k - pos)
+        out += bytes([SET_COLOR, *v.tolist()]) + _varuint(1)
+        pos, cur = k + 1, v
+    if f1 > pos:
+        out += bytes([FADE_TO_COLOR, *b.tolist()]) + _varuint(f1 - pos)
+        cur = b
+    if not np.array_equal(cur, b):
+        out += bytes([SET_COLOR, *b.tolist()]) + _varuint(0)
+
+
+def encode(p: LightPieces, colour_at: ColourAt | None = None,
+           pinned: frozenset[float] = frozenset()) -> bytes:
+    """Bytecode of one drone's pieces (boundaries on 20 ms frames, see :func:`frame_of`; fades
+    between bytes by :func:`_byte_ends`, checked against ``colour_at(t_s)``, the drone's byte
+    colour in the show, when given; the fades starting at a time in ``pinned`` written by
+    :func:`_pinned`); ends with END."""
     out = bytearray()
     cur: np.ndarray | None = None
     for t0, t1, c0, c1 in zip(p.start_s, p.end_s, p.rgb0, p.rgb1, strict=True):
-        f0, f1 = round(float(t0) * FPS), round(float(t1) * FPS)
-        a = np.clip(np.rint(c0), 0, 255).astype(int)
-        b = np.clip(np.rint(c1), 0, 255).astype(int)
+        f0, f1 = frame_of(float(t0)), frame_of(float(t1))
+        if np.array_equal(c0, c1):
+            a = b = np.clip(np.rint(c0), 0, 255).astype(int)
+        else:
+            a, b = _byte_ends(float(t0), float(t1), f0, f1, c0, c1, colour_at)
+            if round(float(t0), 9) in pinned and f1 > f0:
+                _pinned(out, float(t0), float(t1), f0, f1, a, b, colour_at, c0, c1)
+                cur = b
+                continue
         if np.array_equal(a, b):
             out += bytes([SET_COLOR, *a.tolist()]) + _varuint(max(f1 - f0, 0))
         else:
@@ -151,6 +280,75 @@ def encode(p: LightPieces) -> bytes:
         out += bytes([SET_COLOR, *fin.tolist()]) + _varuint(0)
     out.append(END)
     return bytes(out)
+
+
+def lights_from_keys(keys: list[LightKey]) -> Lights:
+    """The :class:`Lights` an imported show gets from ``keys`` (times and fades to 1 us, as the
+    importer writes them)."""
+    return Lights(
+        np.asarray([round(k.t_s, 6) for k in keys]),
+        np.asarray([round(k.fade_s, 6) for k in keys]),
+        np.stack([np.asarray(k.rgb, dtype=float) for k in keys]),
+    )
+
+
+@dataclass(frozen=True)
+class EncodedLights:
+    """Every drone's program, and how its import compares with the show.
+
+    Attributes
+    ----------
+    programs
+        One bytecode per drone.
+    checked
+        Instants compared (every 0.25 s sample and every piece boundary on the frame grid).
+    mismatches
+        (instant, drone) pairs whose imported colour still differs from the show's.
+    """
+
+    programs: tuple[bytes, ...]
+    checked: int
+    mismatches: int
+
+
+def encode_show(pieces: list[LightPieces], lights: Lights | None, duration_s: float,
+                *, rounds: int = 4) -> EncodedLights:
+    """Every drone's program (:func:`encode`), verified the way it will be read back: decoded,
+    turned into showctl keys (:func:`keys_from_pieces`) and compared with ``lights.rgb`` at every
+    0.25 s sample and every piece boundary on the frame grid. A fade that reads back a byte off
+    at such an instant (its ends off the 20 ms grid, cut by a blink between bytes, or ending in a
+    jump the import turns into a 1 ms ramp, :data:`JUMP_S`) is written pinned (:func:`_pinned`)
+    for every drone, for at most ``rounds`` rounds."""
+    colour_of = show_colours(lights)
+    progs = [encode(p, colour_of(i)) for i, p in enumerate(pieces)]
+    if lights is None or not pieces:
+        return EncodedLights(tuple(progs), 0, 0)
+    bounds = np.unique(np.concatenate([p.start_s for p in pieces] + [np.zeros(1)]))
+    on_grid = bounds[np.abs(bounds * FPS - np.rint(bounds * FPS)) < 1e-6]
+    grid = np.arange(0.0, duration_s + 1e-9, SAMPLE_S)
+    checks = np.unique(np.concatenate([grid, on_grid[on_grid <= duration_s]]))
+    truth = np.stack([np.asarray(lights.rgb(float(t)), dtype=int) for t in checks])
+    horizon = max(duration_s, 1.0)
+    pinned: set[float] = set()
+    bad = np.zeros((0, 2), dtype=np.int64)
+    for _ in range(rounds + 1):
+        back = lights_from_keys(keys_from_pieces(
+            [decode(prog, "export", horizon) for prog in progs]))
+        got = np.stack([np.asarray(back.rgb(float(t)), dtype=int) for t in checks])
+        bad = np.argwhere(np.any(truth != got, axis=-1))
+        new: set[float] = set()
+        for k, i in bad.tolist():
+            p = pieces[i]
+            j = int(np.searchsorted(p.start_s, float(checks[k]), side="right")) - 1
+            if j >= 0 and not np.array_equal(p.rgb0[j], p.rgb1[j]):
+                new.add(round(float(p.start_s[j]), 9))  # a fade (a steady colour: see frame_of)
+        new -= pinned
+        if not new:
+            break
+        pinned |= new
+        frozen = frozenset(pinned)
+        progs = [encode(p, colour_of(i), frozen) for i, p in enumerate(pieces)]
+    return EncodedLights(tuple(progs), len(checks), len(bad))
 
 
 def decode(data: bytes, where: str, horizon_s: float) -> LightPieces:
@@ -260,6 +458,8 @@ def pieces_from_lights(lights: Lights | None, n: int, duration_s: float) -> list
         white = np.full(3, 255.0)
         return [_pieces([(0.0, duration_s, white, white)], white) for _ in range(n)]
     t, f, keys = lights.times_s, lights.fade_s, lights.rgb_keys
+    edges, off = _blink_edges(lights, duration_s)
+    final = np.asarray(lights.rgb(duration_s), dtype=float)
     out = []
     for i in range(n):
         rows: list[tuple[float, float, np.ndarray, np.ndarray]] = []
@@ -273,7 +473,55 @@ def pieces_from_lights(lights: Lights | None, n: int, duration_s: float) -> list
             cur_t = float(t[k])
         if duration_s > cur_t:
             rows.append((cur_t, duration_s, keys[-1, i], keys[-1, i]))
-        out.append(_pieces(rows, keys[-1, i]))
+        if len(edges):
+            rows = _blinked(rows, edges, off)
+        out.append(_pieces(rows, final[i] if len(edges) else keys[-1, i]))
+    return out
+
+
+def _blink_edges(lights: Lights, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every blink edge before ``duration_s`` (sorted, s) and, for each, whether the LEDs are
+    off from it on (until the next edge)."""
+    period, on = lights.blink_period_s, lights.blink_on_s
+    if period is None or on is None or not np.any(period > 0):
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    kt = lights.times_s
+    marks: dict[float, bool] = {}
+    for k in np.flatnonzero(period > 0).tolist():
+        t0 = float(kt[k])
+        t1 = float(kt[k + 1]) if k + 1 < len(kt) else float(duration_s)
+        p, lit = float(period[k]), float(on[k])
+        m = 0
+        while True:
+            start = t0 + m * p
+            if start >= min(t1, duration_s):
+                break
+            marks[start] = False
+            if start + lit < min(t1, duration_s):
+                marks[start + lit] = True
+            m += 1
+        if t1 < duration_s:
+            marks.setdefault(t1, False)  # the blink ends with its key's interval
+    times = np.asarray(sorted(marks))
+    return times, np.asarray([marks[x] for x in times.tolist()], dtype=bool)
+
+
+def _blinked(rows: list[tuple[float, float, np.ndarray, np.ndarray]], edges: np.ndarray,
+             off: np.ndarray) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
+    """``rows`` (contiguous pieces) cut at the blink ``edges``, black where ``off``."""
+    black = np.zeros(3)
+    out: list[tuple[float, float, np.ndarray, np.ndarray]] = []
+    for a, b, c0, c1 in rows:
+        inner = edges[(edges > a) & (edges < b)].tolist()
+        cuts = [a, *inner, b]
+        c0f, c1f = np.asarray(c0, dtype=float), np.asarray(c1, dtype=float)
+        for x, y in zip(cuts[:-1], cuts[1:], strict=True):
+            j = int(np.searchsorted(edges, x, side="right")) - 1
+            if j >= 0 and off[j]:
+                out.append((x, y, black, black))
+                continue
+            wx, wy = (x - a) / (b - a), (y - a) / (b - a)
+            out.append((x, y, c0f + wx * (c1f - c0f), c0f + wy * (c1f - c0f)))
     return out
 
 
@@ -329,3 +577,23 @@ def keys_from_pieces(pieces: list[LightPieces]) -> list[LightKey]:
         elif jump:
             keys.append(LightKey(float(b[j]), np.rint(hi), 0.0))
     return keys
+
+
+def show_colours(lights: Lights | None) -> Callable[[int], ColourAt | None]:
+    """``f(i)``: drone ``i``'s :data:`ColourAt` from the show's own ``lights.rgb`` (each instant
+    evaluated once for all drones); None without lights."""
+    cache: dict[float, np.ndarray] = {}
+
+    def of(i: int) -> ColourAt | None:
+        if lights is None:
+            return None
+
+        def at(t_s: float) -> np.ndarray:
+            rgb = cache.get(t_s)
+            if rgb is None:
+                rgb = cache[t_s] = np.asarray(lights.rgb(t_s), dtype=float)
+            return rgb[i]
+
+        return at
+
+    return of

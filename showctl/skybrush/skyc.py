@@ -289,12 +289,18 @@ class SkycExport:
     max_fit_error_m
         Largest distance between the Bezier segments and the show's
         planned positions at the checked points, m.
+    light_checks, light_mismatches
+        Instants at which the exported colours were read back and compared with the show's
+        (every 0.25 s sample and every light boundary on the 20 ms grid), and the (instant,
+        drone) pairs that differ (see :func:`showctl.skybrush.lights.encode_show`).
     """
 
     path: str
     drones: int
     segments: int
     max_fit_error_m: float
+    light_checks: int = 0
+    light_mismatches: int = 0
 
 
 def structural_times(show: Show) -> np.ndarray:
@@ -339,12 +345,14 @@ def write_skyc(path: str | os.PathLike[str], show: Show, *, tol_m: float = 5e-4)
     Positions: the planned reference ``h_i(t) + (0, 0, altitude_m)`` on ``[0, duration_s]``,
     fitted with cubic Bezier segments within ``tol_m`` (written to 1 um); home: the start
     positions; landAt: below the last position at the start height. Colours: the keyed colours as
-    bytecode (times rounded to 20 ms).
+    bytecode, blinks included (boundaries on 20 ms frames, read back and compared with the show's
+    colours: :func:`showctl.skybrush.lights.encode_show`).
     """
     fit = fit_cubic(flown_sampler(show), structural_times(show), tol_m)
     n = show.n
     names = drone_names(n)
     pieces = L.pieces_from_lights(show.lights, n, float(show.duration_s))
+    encoded = L.encode_show(pieces, show.lights, float(show.duration_s))
     home = show_to_skybrush(show.initial_enu_m)
     buf = io.BytesIO()
     drones = []
@@ -357,7 +365,7 @@ def write_skyc(path: str | os.PathLike[str], show: Show, *, tol_m: float = 5e-4)
                 ctrl = [_r(c[m, 1]), _r(c[m, 2])] if moves else []
                 pts.append([round(float(fit.knots_s[m + 1]), 3), _r(c[m, 3]), ctrl])
             traj = {"version": 1, "points": pts, "takeoffTime": 0.0}
-            data = base64.b64encode(L.encode(pieces[i])).decode("ascii")
+            data = base64.b64encode(encoded.programs[i]).decode("ascii")
             z.writestr(f"drones/{nm}/trajectory.json", json.dumps(traj, separators=(",", ":")))
             z.writestr(f"drones/{nm}/lights.json", json.dumps({"version": 1, "data": data}))
             land = c[-1, 3].copy()
@@ -389,4 +397,5 @@ def write_skyc(path: str | os.PathLike[str], show: Show, *, tol_m: float = 5e-4)
         z.writestr("show.json", json.dumps(doc, indent=2))
     with atomic_output(path, "wb") as fh:
         fh.write(buf.getvalue())
-    return SkycExport(os.fspath(path), n, len(fit.knots_s) - 1, fit.max_error_m)
+    return SkycExport(os.fspath(path), n, len(fit.knots_s) - 1, fit.max_error_m,
+                      encoded.checked, encoded.mismatches)
