@@ -270,7 +270,7 @@ def measured_response(
     """The fleet's lag and latency: the slowest autopilot's velocity-loop lag
     (``Autopilot.response_lag_s``), and the worst vehicle's median parameter round trip plus one
     loop period (a position is up to a period old when the loop reads it) as the latency; never
-    below what the show's barrier already assumes."""
+    below what the show's barrier already assumes; the loss rate measured so far (``loss``)."""
     fleet = params.fleet
     av = show.controller.avoidance
     lag = max([float(getattr(fleet.vehicles[k].autopilot, "response_lag_s", 0.0)) for k in keys]
@@ -280,7 +280,11 @@ def measured_response(
     if av.method == "barrier":
         lag = max(lag, float(av.lag_s))
         latency = max(latency, float(av.latency_s))
-    return VehicleResponse(lag_s=lag, latency_s=latency)
+    # the link's loss rate (sequence gaps of what was heard so far; the uplink's is taken as
+    # the same): the barrier checks its commands held through the p99.9 run of lost setpoints
+    lost, heard = fleet.messages_lost(), fleet.messages_received()
+    loss = min(0.9, lost / (lost + heard)) if lost + heard > 0 else 0.0
+    return VehicleResponse(lag_s=lag, latency_s=latency, loss=loss)
 
 
 # --- the gate --------------------------------------------------------------------------------
