@@ -1,8 +1,11 @@
 """``showctl preflight``: prove a show safe before anyone arms.
 
 Static checks of the plan and of the reference trajectories (guaranteed between samples), the
-simulated closed loop (and ``--trials`` Monte Carlo flights), and with ``--udp``/``--tcp`` the live
-vehicles. Exit 0 only if every check passes, 1 with findings, 2 on bad input.
+simulated closed loop (and ``--trials`` Monte Carlo flights) with the link-loss forecast
+(``link_loss``: a total loss of the ground station at the worst moment, per firmware), and with
+``--udp``/``--tcp`` the live vehicles (and, with the simulation, their failsafe parameters against
+the show's policy: ``failsafe``, a line per vehicle). Exit 0 only if every check passes, 1 with
+findings, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -108,6 +111,12 @@ def preflight_cmd(
         with atomic_output(report_out, "w") as fh:
             fh.write(report_html(report, replay, show))
     typer.echo(format_report(report, show))
+    for row in report.figures.get("failsafe", []):
+        got = ", ".join(
+            f"{k} {'-' if row['read_back'].get(k) is None else format(row['read_back'][k], 'g')}"
+            + ("" if row["read_back"].get(k) == v else f" (wanted {v:g})")
+            for k, v in row["wanted"].items())
+        typer.echo(f"failsafe {row['vehicle']}: {'ok' if row['ok'] else 'DIFFERS'}: {got}")
     if report.passed:
         typer.echo("PASS: every check passed")
         return
@@ -165,6 +174,13 @@ def run_preflight(
 
         report.extend(closed_loop_checks(show, trials=trials, seed=seed, progress=progress,
                                          cluster=cluster))
+    reports: dict[str, Any] = {}
+    if sim:
+        from showctl.preflight.live import link_loss_checks
+
+        aps = ("px4", "ardupilot") if flavor == "auto" else (flavor,)
+        ll, reports = link_loss_checks(show, aps)
+        report.extend(ll)
     if udp or tcp:
         from showctl.flight.discovery import survey
 
@@ -175,4 +191,35 @@ def run_preflight(
         report.checks += [c for c in LIVE_CHECKS if c not in report.checks]
         report.findings += live_checks(show, found.statuses, found.vehicle_of_drone, flavor=flavor)
         report.figures["vehicles_heard"] = len(found.statuses)
+        if sim:  # the layered return's heights come from the simulated flight
+            report.extend(_failsafe_live(show, found, reports, udp=udp, tcp=tcp, flavor=flavor,
+                                         signing_key=signing_key, timeout_s=timeout_s))
     return report
+
+
+def _failsafe_live(show: Any, found: Any, reports: dict[str, Any], **link: Any) -> Any:
+    """The ``failsafe`` check: each assigned vehicle's failsafe parameters read back and held
+    against the show's policy (the layered return's heights from the forecast)."""
+    from showctl.preflight.live import (
+        FAILSAFE_CHECK,
+        failsafe_findings,
+        failsafe_wanted,
+        link_loss_report,
+        read_failsafe,
+    )
+    from showctl.preflight.report import PreflightReport
+
+    aps = {s.autopilot for s in found.statuses if s.autopilot in ("px4", "ardupilot")}
+    for ap in sorted(aps - set(reports)):
+        reports[ap] = link_loss_report(show, autopilot=ap)
+    wanted = {ap: failsafe_wanted(show, r) for ap, r in reports.items()}
+    checks = read_failsafe(show, found.statuses, found.vehicle_of_drone.tolist(), wanted,
+                           **link)
+    rep = PreflightReport(checks=[FAILSAFE_CHECK])
+    rep.findings += failsafe_findings([c for _, c in checks], [d for d, _ in checks])
+    rep.figures["failsafe"] = [
+        {"drone": d, "vehicle": c.vehicle, "ok": c.ok, "wanted": c.wanted,
+         "read_back": c.read_back}
+        for d, c in checks
+    ]
+    return rep

@@ -3,23 +3,36 @@
 When the ground station goes silent (fly killed, the radio down) each vehicle is on its own. The
 show's ``safety.link_loss`` names what every vehicle then does by itself:
 
-* ``land`` (the default): stop following the stale setpoint after ``timeout_s`` and land where it
-  is, straight down. Each drone stays in its own column, so no path crosses another's: for a
-  formation whose drones are horizontally apart (every planar show, most light-show pictures)
-  this is the safest a firmware offers. Stacked drones (a sphere, a vertical picture) come down
-  in the same column: the forecast below says whether they stay apart.
-* ``rtl``: return to the takeoff point at a per-vehicle altitude (``rtl_base_m`` plus
-  ``rtl_step_m`` per altitude rank at the show's start, so the return legs fly in separate
-  layers) and land there. Return legs cross the formation: only safer where landing in place is
-  not (stacked drones whose homes are apart).
+* ``rtl``: a *layered return*. After ``timeout_s`` without setpoints each vehicle climbs
+  straight up to its own return height, flies home (its own takeoff spot) at that height, waits
+  over home until every vehicle is home, and lands there. The return heights are designed per
+  show (:func:`design_rtl`): one per vehicle, on the grid ``rtl_base_m + k rtl_step_m`` above
+  home, never below the vehicle's highest point in the show (so every climb is straight up from
+  where it is, in the vertical order the drones already have, and no climb crosses another
+  drone), each the lowest that keeps the vehicle's whole return at least ``safety.min_distance_m``
+  from every vehicle layered before it, the show's loss moments all simulated. The wait over home
+  (PX4 ``RTL_LAND_DELAY``, ArduCopter ``RTL_LOIT_TIME``) is the spread of the arrivals plus a
+  margin, so no vehicle descends through a layer another still flies in, and the descents end on
+  the takeoff spots, which are as far apart as the show's ground grid. Safe for stacked drones
+  (a sphere, a vertical picture), which ``land`` is not.
+* ``land``: stop following the stale setpoint after ``timeout_s`` and land where it is, straight
+  down. Each drone stays in its own column: for a planar show this is the shortest way down, but
+  stacked drones come down in one column onto each other.
 
-Parameters (set with PARAM_SET, verified by reading them back; see the firmware docs):
+Parameters (set with PARAM_SET, verified by reading them back; PX4 v1.16 and ArduCopter 4.7
+parameter references):
 
 * PX4: ``COM_OF_LOSS_T`` (s without offboard setpoints before the failsafe acts),
-  ``COM_OBL_RC_ACT`` (4 Land, 3 Return), ``RTL_RETURN_ALT`` (m above home, ``rtl`` only).
+  ``COM_OBL_RC_ACT`` (4 Land, 3 Return); ``rtl``: ``RTL_RETURN_ALT`` (m above home: climb to it
+  if lower, return at it), ``RTL_DESCEND_ALT`` (m above home: the loiter height over home; set
+  to the return height, so no descent before the wait), ``RTL_LAND_DELAY`` (s of loiter before
+  landing), ``RTL_CONE_ANG`` (0: the return-altitude cone around home is off; with a cone a
+  vehicle near home would return lower than its layer).
 * ArduCopter: ``GUID_TIMEOUT`` (s without GUIDED targets: brake and hold), ``FS_GCS_ENABLE``
-  (5 Land, 1 RTL), ``FS_GCS_TIMEOUT`` (s without a ground-station HEARTBEAT), ``RTL_ALT`` (cm,
-  ``rtl`` only).
+  (5 Land, 1 RTL), ``FS_GCS_TIMEOUT`` (s without a ground-station HEARTBEAT); ``rtl``:
+  ``RTL_ALT`` (cm above home: climb to it if lower), ``RTL_CLIMB_MIN`` (0 cm), ``RTL_CONE_SLOPE``
+  (0: cone off), ``RTL_LOIT_TIME`` (ms of loiter over home before the final descent),
+  ``RTL_ALT_FINAL`` (0: land).
 
 :func:`forecast_link_loss` simulates a total loss at every moment of a (simulated) flight and
 returns the worst: the moment, the pair and the minimum distance that follows.
@@ -29,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -54,6 +67,47 @@ LAND_SPEED_LOW_M_S = {"px4": 0.7, "ardupilot": 0.5}
 """Final descent (PX4 MPC_LAND_SPEED, ArduCopter LAND_SPEED), m/s."""
 GCS_HEARTBEAT_S = 1.0
 """fly's ground-station HEARTBEAT period: FS_GCS_TIMEOUT must exceed it, s."""
+RTL_MARGIN_M = 0.5
+"""The layered return keeps this much more than ``safety.min_distance_m`` (tracking error), m."""
+RTL_CLIMB_MARGIN_M = 1.0
+"""A return height is at least this far above the vehicle's highest point in the show, m (so
+the firmware always climbs to it: a vehicle above its return height would return where it is)."""
+RTL_WAIT_MARGIN_S = 5.0
+"""The wait over home exceeds the forecast spread of the arrivals by this much, s."""
+RTL_MAX_WAIT_S = 60.0
+"""Longest wait over home (ArduCopter RTL_LOIT_TIME's range is 0-60000 ms), s."""
+ARRIVED_M = 1.0
+"""A returning vehicle is home within this horizontal distance (the firmware's acceptance), m."""
+
+
+@dataclass(frozen=True)
+class FirmwareModel:
+    """How one firmware carries out its failsafe, as the forecast models it.
+
+    Attributes
+    ----------
+    climb_m_s
+        RTL climb speed (PX4 MPC_Z_VEL_MAX_UP 3 m/s; ArduCopter WPNAV_SPEED_UP 2.5 m/s), m/s.
+    cruise_m_s
+        RTL return speed (PX4 MPC_XY_CRUISE 5 m/s; ArduCopter RTL_SPEED 0 -> WPNAV_SPEED
+        10 m/s), m/s.
+    kp_pos_per_s
+        Position-loop gain: the approach slows as ``kp * distance`` near the target, 1/s.
+    land_low_m_s
+        Final descent below :data:`LAND_ALT_LOW_M`, m/s.
+    """
+
+    climb_m_s: float
+    cruise_m_s: float
+    kp_pos_per_s: float
+    land_low_m_s: float
+
+
+FIRMWARE: dict[str, FirmwareModel] = {
+    "px4": FirmwareModel(3.0, 5.0, 1.21, LAND_SPEED_LOW_M_S["px4"]),
+    "ardupilot": FirmwareModel(2.5, 10.0, 0.584, LAND_SPEED_LOW_M_S["ardupilot"]),
+}
+"""The firmware models (position gains as fitted to the recorded traces)."""
 
 
 @dataclass(frozen=True)
@@ -63,11 +117,11 @@ class LinkLossPolicy:
     Attributes
     ----------
     action
-        ``land`` or ``rtl`` (module docstring).
+        ``rtl`` or ``land`` (module docstring).
     timeout_s
         Seconds without setpoints before the vehicle stops following the last one.
     rtl_base_m, rtl_step_m
-        ``rtl``: return height of the lowest vehicle above its home, and the layer spacing, m.
+        ``rtl``: the return heights are on the grid ``rtl_base_m + k rtl_step_m`` above home, m.
     """
 
     action: LinkLossAction = "land"
@@ -76,37 +130,84 @@ class LinkLossPolicy:
     rtl_step_m: float = 3.0
 
 
+DEFAULT_ACTION: LinkLossAction = "rtl"
+"""The policy of a show whose file names no ``safety.link_loss.action``: the layered return,
+the one that keeps stacked drones apart (``land`` brings them down onto each other); for a
+planar show both keep the show's distances."""
+
+
+def _named_action(show: object) -> str | None:
+    """``safety.link_loss.action`` as written in the show file (None: not written)."""
+    raw = getattr(show, "raw", None)
+    if not isinstance(raw, Mapping):
+        return None
+    ll = (raw.get("safety") or {}).get("link_loss") if isinstance(raw.get("safety"), Mapping) \
+        else None
+    if not isinstance(ll, Mapping) or "action" not in ll:
+        return None
+    return str(ll["action"])
+
+
 def policy_of(show: object) -> LinkLossPolicy:
-    """The show's ``safety.link_loss`` (the default policy when the show has none)."""
+    """The show's ``safety.link_loss`` (:data:`DEFAULT_ACTION` where the show file names no
+    action: the loader's ``land`` then stands for "not written")."""
     spec = getattr(getattr(show, "safety", None), "link_loss", None)
     if spec is None:
-        return LinkLossPolicy()
+        return LinkLossPolicy(action=DEFAULT_ACTION)
     if isinstance(spec, LinkLossPolicy):
         return spec
-    return LinkLossPolicy(
-        action=getattr(spec, "action", "land"),
+    pol = LinkLossPolicy(
+        action=getattr(spec, "action", DEFAULT_ACTION),
         timeout_s=float(getattr(spec, "timeout_s", 1.0)),
         rtl_base_m=float(getattr(spec, "rtl_base_m", 15.0)),
         rtl_step_m=float(getattr(spec, "rtl_step_m", 3.0)),
     )
+    if pol.action == "land" and _named_action(show) is None:
+        # the loader's default (land) stands for "not written": the show gets DEFAULT_ACTION
+        pol = replace(pol, action=DEFAULT_ACTION)
+    return pol
+
+
+@dataclass(frozen=True)
+class RtlPlan:
+    """The layered return of every vehicle.
+
+    Attributes
+    ----------
+    altitudes_m
+        ``(N,)`` return height of each drone above its home, m (show drone order).
+    land_delay_s
+        The wait over home before landing, s (every vehicle the same).
+    """
+
+    altitudes_m: FloatArray
+    land_delay_s: float
 
 
 def rtl_altitudes_m(start_z_m: FloatArray, policy: LinkLossPolicy) -> FloatArray:
-    """``(N,)`` per-vehicle return heights: one layer per drone, ranked by start height."""
+    """``(N,)`` return heights by rank of start height (the older, undesigned layering; fly now
+    flies :func:`design_rtl`'s)."""
     rank = np.argsort(np.argsort(np.asarray(start_z_m, dtype=float), kind="stable"))
     return policy.rtl_base_m + policy.rtl_step_m * rank.astype(float)
 
 
 def firmware_parameters(
-    autopilot: str, policy: LinkLossPolicy, rtl_altitude_m: float | None = None
+    autopilot: str,
+    policy: LinkLossPolicy,
+    rtl_altitude_m: float | None = None,
+    land_delay_s: float = 0.0,
 ) -> dict[str, float]:
     """The parameters (name -> value, the firmware's units) that make ``autopilot`` (``px4`` or
-    ``ardupilot``) carry out ``policy``; ``{}`` for an autopilot without a known failsafe."""
+    ``ardupilot``) carry out ``policy`` (``rtl``: this vehicle's return height above home, m, and
+    the wait over home, s); ``{}`` for an autopilot without a known failsafe."""
     rtl = policy.action == "rtl"
+    out: dict[str, float]
     if autopilot == "px4":
         out = {"COM_OF_LOSS_T": policy.timeout_s, "COM_OBL_RC_ACT": 3.0 if rtl else 4.0}
         if rtl and rtl_altitude_m is not None:
-            out["RTL_RETURN_ALT"] = float(rtl_altitude_m)
+            alt = float(round(rtl_altitude_m, 2))
+            out |= {"RTL_RETURN_ALT": alt, "RTL_DESCEND_ALT": alt,
+                    "RTL_LAND_DELAY": float(round(land_delay_s, 1)), "RTL_CONE_ANG": 0.0}
         return out
     if autopilot == "ardupilot":
         out = {
@@ -115,7 +216,9 @@ def firmware_parameters(
             "FS_GCS_TIMEOUT": max(policy.timeout_s, 2.0 * GCS_HEARTBEAT_S),
         }
         if rtl and rtl_altitude_m is not None:
-            out["RTL_ALT"] = float(round(rtl_altitude_m * 100.0))
+            out |= {"RTL_ALT": float(round(rtl_altitude_m * 100.0)), "RTL_CLIMB_MIN": 0.0,
+                    "RTL_CONE_SLOPE": 0.0, "RTL_LOIT_TIME": float(round(land_delay_s * 1000.0)),
+                    "RTL_ALT_FINAL": 0.0}
         return out
     return {}
 
@@ -143,7 +246,7 @@ class FailsafeCheck:
     def ok(self) -> bool:
         return all(
             (got := self.read_back.get(k)) is not None
-            and math.isclose(got, v, rel_tol=1e-6, abs_tol=1e-6)
+            and math.isclose(got, v, rel_tol=1e-6, abs_tol=1e-3)
             for k, v in self.wanted.items()
         )
 
@@ -154,7 +257,7 @@ class FailsafeCheck:
             got = self.read_back.get(k)
             if got is None:
                 bad.append(f"{k} did not answer (wanted {v:g})")
-            elif not math.isclose(got, v, rel_tol=1e-6, abs_tol=1e-6):
+            elif not math.isclose(got, v, rel_tol=1e-6, abs_tol=1e-3):
                 bad.append(f"{k} reads {got:g} (wanted {v:g})")
         return f"{self.vehicle}: " + ", ".join(bad)
 
@@ -178,6 +281,8 @@ class LinkLossForecast:
         When that minimum happens (show time), s.
     per_loss
         ``(K, 2)`` every loss time simulated and the minimum distance that follows it.
+    rtl
+        ``rtl``: the layered return simulated (None for ``land``).
     """
 
     action: LinkLossAction
@@ -186,6 +291,7 @@ class LinkLossForecast:
     drones: tuple[int, int]
     at_t_s: float
     per_loss: FloatArray
+    rtl: RtlPlan | None = field(default=None)
 
     def at(self, loss_t_s: float) -> float:
         """The forecast minimum distance after a loss at ``loss_t_s`` (nearest simulated)."""
@@ -217,65 +323,213 @@ def _descent(z0: FloatArray, ground: FloatArray, t: FloatArray, low_speed: float
     return ground[None] + np.maximum(h, 0.0)
 
 
-def _after_loss(
-    p: FloatArray,
-    v: FloatArray,
-    ground: FloatArray,
-    home: FloatArray,
-    rtl_alt: FloatArray,
-    policy: LinkLossPolicy,
-    autopilot: str,
-    a_max_m_s2: float,
-    v_max_m_s: float,
+def _until_action(
+    p: FloatArray, v: FloatArray, autopilot: str, policy: LinkLossPolicy, a_max_m_s2: float,
     dt_s: float,
-) -> tuple[FloatArray, FloatArray]:
-    """``(times (S,), positions (S, N, 3))`` of every vehicle after a loss at ``(p, v)``."""
+) -> FloatArray:
+    """``(S, N, 3)`` from the loss until every vehicle is at rest under its own action: the last
+    setpoint carried on until the firmware reacts (ArduCopter brakes and holds at GUID_TIMEOUT:
+    modelled as braking at once), then braking at ``a_max``."""
     react = reaction_s(autopilot, policy)
-    low = LAND_SPEED_LOW_M_S.get(autopilot, 0.5)
     brake_s = float(np.max(np.linalg.norm(v, axis=1))) / max(a_max_m_s2, 1e-9)
-    # phase 1: the last setpoint is carried on (velocity held) until the firmware reacts
-    # (ArduCopter brakes at GUID_TIMEOUT and then holds: modelled as braking at once)
     t1 = np.arange(0.0, react + dt_s, dt_s)
     if autopilot == "ardupilot":
         q1 = _brake(p, v, a_max_m_s2, t1)
+        v1 = np.zeros_like(v)
     else:
         q1 = p[None] + t1[:, None, None] * v[None]
-    p1 = q1[-1]
-    v1 = np.zeros_like(v) if autopilot == "ardupilot" else v
+        v1 = v
     t2 = np.arange(dt_s, brake_s + dt_s, dt_s)
-    q2 = _brake(p1, v1, a_max_m_s2, t2) if len(t2) else np.zeros((0,) + p.shape)
-    p2 = q2[-1] if len(q2) else p1
-    parts = [q1, q2]
-    if policy.action == "land":
-        fall = float(np.max(p2[:, 2] - ground)) if len(p2) else 0.0
-        t3 = np.arange(dt_s, fall / low + dt_s, dt_s)
-        z = _descent(p2[:, 2], ground, t3, low)
-        q3 = np.repeat(p2[None], len(t3), axis=0)
-        q3[..., 2] = z
-        parts.append(q3)
-    else:  # climb (if lower) to the return height, fly home level, descend there
-        target_z = np.maximum(p2[:, 2], ground + rtl_alt)
-        climb_s = float(np.max(target_z - p2[:, 2])) / LAND_SPEED_HIGH_M_S
-        t3 = np.arange(dt_s, climb_s + dt_s, dt_s)
-        q3 = np.repeat(p2[None], len(t3), axis=0)
-        q3[..., 2] = np.minimum(p2[None, :, 2] + LAND_SPEED_HIGH_M_S * t3[:, None], target_z)
-        p3 = q3[-1] if len(q3) else p2.copy()
-        leg = home[:, :2] - p3[:, :2]
-        dist = np.linalg.norm(leg, axis=1)
-        leg_s = float(np.max(dist)) / v_max_m_s if len(dist) else 0.0
-        t4 = np.arange(dt_s, leg_s + dt_s, dt_s)
-        frac = np.minimum(1.0, (v_max_m_s * t4[:, None]) / np.maximum(dist[None], 1e-9))
-        q4 = np.repeat(p3[None], len(t4), axis=0)
-        q4[..., :2] = p3[None, :, :2] + frac[..., None] * leg[None]
-        p4 = q4[-1] if len(q4) else p3
-        fall = float(np.max(p4[:, 2] - ground))
-        t5 = np.arange(dt_s, fall / low + dt_s, dt_s)
-        q5 = np.repeat(p4[None], len(t5), axis=0)
-        q5[..., 2] = _descent(p4[:, 2], ground, t5, low)
-        parts += [q3, q4, q5]
-    q: FloatArray = np.concatenate([x for x in parts if len(x)], axis=0).astype(np.float64)
-    t: FloatArray = np.arange(len(q), dtype=np.float64) * dt_s
-    return t, q
+    if not len(t2):
+        return q1
+    return np.concatenate([q1, _brake(q1[-1], v1, a_max_m_s2, t2)], axis=0)
+
+
+def _land_in_place(p: FloatArray, ground: FloatArray, low: float, dt_s: float) -> FloatArray:
+    """``(S, N, 3)`` straight down from ``p`` at the firmware's descent speeds."""
+    fall = float(np.max(p[:, 2] - ground)) if len(p) else 0.0
+    t = np.arange(dt_s, fall / low + dt_s, dt_s)
+    q = np.repeat(p[None], len(t), axis=0)
+    q[..., 2] = _descent(p[:, 2], ground, t, low)
+    return q
+
+
+def _rtl_paths(
+    p0: FloatArray,
+    home: FloatArray,
+    ground: FloatArray,
+    alt_z: FloatArray,
+    fw: FirmwareModel,
+    dt_s: float,
+    *,
+    land_delay_s: float | None,
+    until_s: float | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """``(positions (S, B, 3), arrival times (B,))`` of ``B`` vehicles in RTL from rest at
+    ``p0``: climb in place to the return height ``alt_z`` (absolute, never below where it is),
+    fly home level, wait ``land_delay_s`` after arriving (None: hover there), land.
+
+    Steps until every vehicle landed, or ``until_s`` (then hovering ones stay where they are).
+    """
+    b = len(p0)
+    xy = p0[:, :2].copy()
+    z = p0[:, 2].copy()
+    target = np.maximum(alt_z, z)
+    phase = np.zeros(b, dtype=np.int8)  # 0 climb, 1 return, 2 wait, 3 land, 4 down
+    arrived = np.full(b, np.inf)
+    out = []
+    t = 0.0
+    limit = math.inf if until_s is None else until_s
+    while t < limit:
+        t += dt_s
+        climb = phase == 0
+        if climb.any():
+            vz = np.minimum(fw.climb_m_s, fw.kp_pos_per_s * (target - z) + 0.3)
+            z = np.where(climb, np.minimum(z + np.maximum(vz, 0.0) * dt_s, target), z)
+            phase[climb & (z >= target - 0.2)] = 1
+        moving = phase >= 1
+        if moving.any():
+            leg = home[:, :2] - xy
+            dist = np.hypot(leg[:, 0], leg[:, 1])
+            speed = np.minimum(fw.cruise_m_s, fw.kp_pos_per_s * dist)
+            step = np.minimum(speed * dt_s, dist)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                unit = np.where(dist[:, None] > 1e-9, leg / dist[:, None], 0.0)
+            xy = np.where(moving[:, None], xy + unit * step[:, None], xy)
+            z = np.where(phase == 1, z + np.clip(target - z, -fw.climb_m_s * dt_s,
+                                                 fw.climb_m_s * dt_s), z)
+            now_home = (phase == 1) & (dist < ARRIVED_M)
+            arrived[now_home] = t
+            phase[now_home] = 2
+        if land_delay_s is not None:
+            phase[(phase == 2) & (t >= arrived + land_delay_s)] = 3
+        landing = phase == 3
+        if landing.any():
+            h = z - ground
+            vz = np.where(h > LAND_ALT_LOW_M, LAND_SPEED_HIGH_M_S, fw.land_low_m_s)
+            z = np.where(landing, np.maximum(z - vz * dt_s, ground), z)
+            phase[landing & (z <= ground + 1e-9)] = 4
+        out.append(np.concatenate([xy, z[:, None]], axis=1))
+        if until_s is None and bool(np.all(phase == 4)):
+            break
+    return np.asarray(out, dtype=np.float64).reshape(len(out), b, 3), arrived
+
+
+def _pair_minimum(q: FloatArray) -> tuple[float, int, int, int]:
+    """The closest pair over ``(S, N, 3)``: ``(distance, step, i, j)`` (0-based)."""
+    s_n, n = q.shape[0], q.shape[1]
+    if n < 2 or s_n == 0:
+        return math.inf, 0, 0, 0
+    if n <= 200:
+        iu, ju = np.triu_indices(n, 1)
+        best = (math.inf, 0, 0, 0)
+        chunk = max(1, 2_000_000 // len(iu))
+        for s0 in range(0, s_n, chunk):
+            part = q[s0:s0 + chunk]
+            diff = part[:, iu] - part[:, ju]
+            d2 = np.einsum("spk,spk->sp", diff, diff)
+            k = int(np.argmin(d2))
+            s, p = divmod(k, len(iu))
+            if d2[s, p] < best[0] ** 2:
+                best = (math.sqrt(float(d2[s, p])), s0 + s, int(iu[p]), int(ju[p]))
+        return best
+    best = (math.inf, 0, 0, 0)
+    for s in range(s_n):
+        pd = min_pair_distance(q[s])
+        if pd is not None and pd.distance_m < best[0]:
+            best = (pd.distance_m, s, pd.i, pd.j)
+    return best
+
+
+def design_rtl(
+    t_s: FloatArray,
+    pos_m: FloatArray,
+    vel_m_s: FloatArray,
+    *,
+    policy: LinkLossPolicy,
+    autopilot: str,
+    ground_z_m: FloatArray,
+    home_m: FloatArray,
+    a_max_m_s2: float,
+    keep_m: float,
+    ceiling_m: float,
+    every_s: float = 2.0,
+    dt_s: float = 0.2,
+) -> RtlPlan:
+    """The layered return of a flight (module docstring): per-vehicle return heights and the
+    wait over home.
+
+    Greedy, lowest first: the drones in the order of their highest point in the show; each takes
+    the lowest height of the grid ``rtl_base_m + k rtl_step_m`` (above home, at least
+    :data:`RTL_CLIMB_MARGIN_M` above its highest point, at most ``ceiling_m`` above the ground)
+    whose return (climb, leg home, hover over home), simulated for a loss every ``every_s``,
+    keeps ``keep_m`` + :data:`RTL_MARGIN_M` from the returns of every drone placed before it;
+    where none does, the height that keeps the most. The wait is the forecast spread of the
+    arrivals plus :data:`RTL_WAIT_MARGIN_S` (at most :data:`RTL_MAX_WAIT_S`).
+    """
+    fw = FIRMWARE.get(autopilot, FIRMWARE["px4"])
+    t_s = np.asarray(t_s, dtype=float)
+    n = pos_m.shape[1]
+    idx = _loss_indices(t_s, every_s, None)
+    starts = np.stack([
+        _until_action(pos_m[k], vel_m_s[k], autopilot, policy, a_max_m_s2, dt_s)[-1]
+        for k in idx.tolist()
+    ])  # (K, N, 3) at rest, where the RTL starts
+    ground = np.asarray(ground_z_m, dtype=float)
+    home = np.asarray(home_m, dtype=float)
+    highest = np.max(pos_m[..., 2], axis=0) - ground  # (N,) above home's ground
+    floor = np.maximum(policy.rtl_base_m, highest + RTL_CLIMB_MARGIN_M)
+    top = ceiling_m - float(np.max(ground))
+    step = max(policy.rtl_step_m, 0.1)
+    grid = policy.rtl_base_m + step * np.arange(0, max(int((top - policy.rtl_base_m) / step), 0)
+                                                + 1)
+    legs = np.hypot(*(starts[..., :2] - home[None, :, :2]).transpose(2, 0, 1))
+    horizon = (float(np.max(grid) - np.min(starts[..., 2] - ground)) / fw.climb_m_s
+               + float(np.max(legs)) / fw.cruise_m_s + 3.0 / fw.kp_pos_per_s + 3.0)
+    want = keep_m + RTL_MARGIN_M
+    order = np.argsort(floor, kind="stable")
+    alt = np.zeros(n)
+    placed: list[FloatArray] = []  # (S, K, 3) each
+    boxes: list[tuple[FloatArray, FloatArray]] = []  # their bounding boxes
+    arrivals = np.zeros((len(idx), n))
+    k_n = len(idx)
+    for i in order.tolist():
+        cand = grid[grid >= floor[i] - 1e-9]
+        if not len(cand):  # no room under the ceiling: a lower one (it returns where it is)
+            cand = grid
+        c_n = len(cand)
+        p0 = np.repeat(starts[:, i][:, None], c_n, axis=1).reshape(-1, 3)
+        hz = np.repeat(ground[i] + cand[None], k_n, axis=0).reshape(-1)
+        q, arr = _rtl_paths(p0, np.repeat(home[i][None], len(p0), axis=0),
+                            np.full(len(p0), ground[i]), hz, fw, dt_s, land_delay_s=None,
+                            until_s=horizon)
+        q = q.reshape(len(q), k_n, c_n, 3)
+        lo, hi = q.min(axis=(0, 1, 2)), q.max(axis=(0, 1, 2))
+        worst = np.full(c_n, np.inf)
+        for other, (olo, ohi) in zip(placed, boxes, strict=True):
+            gap = np.maximum(np.maximum(olo - hi, lo - ohi), 0.0)
+            if float(np.linalg.norm(gap)) >= want:  # the two returns never come that close
+                continue
+            d = np.linalg.norm(q - other[:, :, None, :], axis=3)  # (S, K, C)
+            worst = np.minimum(worst, d.min(axis=(0, 1)))
+        ok = np.nonzero(worst >= want)[0]
+        c = int(ok[0]) if len(ok) else int(np.argmax(worst))
+        alt[i] = float(cand[c])
+        placed.append(q[:, :, c, :].copy())
+        boxes.append((placed[-1].min(axis=(0, 1)), placed[-1].max(axis=(0, 1))))
+        arrivals[:, i] = arr.reshape(k_n, c_n)[:, c]
+    finite = np.where(np.isfinite(arrivals), arrivals, horizon)
+    spread = float(np.max(finite.max(axis=1) - finite.min(axis=1)))
+    wait = min(RTL_MAX_WAIT_S, math.ceil(spread + RTL_WAIT_MARGIN_S))
+    return RtlPlan(alt, float(wait))
+
+
+def _loss_indices(t_s: FloatArray, every_s: float, loss_times_s: Sequence[float] | None
+                  ) -> npt.NDArray[np.int64]:
+    if loss_times_s is None:
+        step = max(1, int(round(every_s / max(float(np.median(np.diff(t_s))), 1e-9))))
+        return np.arange(0, len(t_s), step, dtype=np.int64)
+    return np.array([int(np.argmin(np.abs(t_s - x))) for x in loss_times_s], dtype=np.int64)
 
 
 def forecast_link_loss(
@@ -288,10 +542,13 @@ def forecast_link_loss(
     ground_z_m: FloatArray,
     home_m: FloatArray,
     a_max_m_s2: float,
-    v_max_m_s: float,
+    v_max_m_s: float | None = None,
     every_s: float = 0.5,
     dt_s: float = 0.1,
     loss_times_s: Sequence[float] | None = None,
+    rtl: RtlPlan | None = None,
+    keep_m: float = 3.0,
+    ceiling_m: float = 150.0,
 ) -> LinkLossForecast:
     """Simulate a total loss of the ground station at every ``every_s`` of a flight.
 
@@ -299,34 +556,48 @@ def forecast_link_loss(
     heights), ``ground_z_m`` ``(N,)`` ground heights, ``home_m`` ``(N, 3)`` takeoff points. The
     model of each vehicle after the loss: its last setpoint carried on until the firmware reacts
     (:func:`reaction_s`; ArduCopter brakes and holds at GUID_TIMEOUT), braking at ``a_max``, then
-    the policy (land straight down at the firmware's descent speeds; or climb to its layer, fly
-    home at ``v_max``, land). Distances between every pair, landed vehicles included, sampled
-    every ``dt_s`` (chord minima are not added: the descent is slow).
+    the policy at the firmware's speeds (:data:`FIRMWARE`): land straight down; or the layered
+    return ``rtl`` (designed by :func:`design_rtl` for ``keep_m`` under ``ceiling_m`` when None).
+    Distances between every pair, landed vehicles included, sampled every ``dt_s``.
+    ``v_max_m_s`` is accepted for older callers and unused (the firmware's cruise speed flies
+    the return).
     """
+    del v_max_m_s
     t_s = np.asarray(t_s, dtype=float)
-    if loss_times_s is None:
-        step = max(1, int(round(every_s / max(float(np.median(np.diff(t_s))), 1e-9))))
-        idx = np.arange(0, len(t_s), step)
+    idx = _loss_indices(t_s, every_s, loss_times_s)
+    ground = np.asarray(ground_z_m, dtype=float)
+    home = np.asarray(home_m, dtype=float)
+    fw = FIRMWARE.get(autopilot, FIRMWARE["px4"])
+    if policy.action == "rtl" and rtl is None:
+        rtl = design_rtl(t_s, pos_m, vel_m_s, policy=policy, autopilot=autopilot,
+                         ground_z_m=ground, home_m=home, a_max_m_s2=a_max_m_s2, keep_m=keep_m,
+                         ceiling_m=ceiling_m)
+    prefix = [_until_action(pos_m[k], vel_m_s[k], autopilot, policy, a_max_m_s2, dt_s)
+              for k in idx.tolist()]
+    n = pos_m.shape[1]
+    starts = np.concatenate([q[-1] for q in prefix], axis=0)  # (K N, 3): every loss at once
+    if policy.action == "rtl" and rtl is not None:
+        tile = (len(idx), 1)
+        q2, _ = _rtl_paths(starts, np.tile(home, tile), np.tile(ground, len(idx)),
+                           np.tile(ground + rtl.altitudes_m, len(idx)), fw, dt_s,
+                           land_delay_s=rtl.land_delay_s)
     else:
-        idx = np.array([int(np.argmin(np.abs(t_s - x))) for x in loss_times_s])
-    start_z = np.asarray(home_m, dtype=float)[:, 2]
-    rtl_alt = rtl_altitudes_m(start_z, policy)
+        q2 = _land_in_place(starts, np.tile(ground, len(idx)), fw.land_low_m_s, dt_s)
+    q2 = q2.reshape(len(q2), len(idx), n, 3)
     rows = []
     worst: tuple[float, float, tuple[int, int], float] | None = None
-    for k in idx.tolist():
-        tt, q = _after_loss(pos_m[k], vel_m_s[k], ground_z_m, home_m, rtl_alt, policy,
-                            autopilot, a_max_m_s2, v_max_m_s, dt_s)
-        best = (math.inf, (0, 0), 0.0)
-        for s in range(len(q)):
-            pd = min_pair_distance(q[s])
-            if pd is not None and pd.distance_m < best[0]:
-                best = (pd.distance_m, (pd.i + 1, pd.j + 1), float(t_s[k] + tt[s]))
-        rows.append((float(t_s[k]), best[0]))
-        if worst is None or best[0] < worst[1]:
-            worst = (float(t_s[k]), best[0], best[1], best[2])
+    for c, k in enumerate(idx.tolist()):
+        d1, s1, i1, j1 = _pair_minimum(prefix[c])
+        moving = np.nonzero(np.any(q2[1:, c] != q2[:-1, c], axis=(1, 2)))[0]
+        last = int(moving[-1]) + 2 if len(moving) else 1  # after that all stand still
+        d2, s2, i2, j2 = _pair_minimum(q2[:last, c])
+        d, s, i, j = (d1, s1, i1, j1) if d1 <= d2 else (d2, len(prefix[c]) + s2, i2, j2)
+        rows.append((float(t_s[k]), d))
+        if worst is None or d < worst[1]:
+            worst = (float(t_s[k]), d, (i + 1, j + 1), float(t_s[k] + s * dt_s))
     assert worst is not None
     return LinkLossForecast(policy.action, worst[0], worst[1], worst[2], worst[3],
-                            np.array(rows, dtype=float))
+                            np.array(rows, dtype=float), rtl)
 
 
 def apply_failsafe(
@@ -335,17 +606,20 @@ def apply_failsafe(
     autopilots: Sequence[str],
     names: Sequence[str],
     policy: LinkLossPolicy,
-    rtl_altitudes: Sequence[float] | None = None,
+    rtl: RtlPlan | Sequence[float] | None = None,
 ) -> list[FailsafeCheck]:
     """Set every vehicle's failsafe parameters (PARAM_SET), read them back, and compare.
 
     ``params`` is an installed :class:`showctl.flight.gate.FleetParams`; ``keys``, ``autopilots``
-    and ``names`` are per drone (``rtl_altitudes`` too, m above home, for ``rtl``).
+    and ``names`` are per drone, in show drone order (so is ``rtl``, the layered return).
     """
+    if rtl is not None and not isinstance(rtl, RtlPlan):
+        rtl = RtlPlan(np.asarray(rtl, dtype=float), 0.0)
     wanted: dict[tuple[int, int], dict[str, float]] = {}
     for i, key in enumerate(keys):
-        alt = None if rtl_altitudes is None else float(rtl_altitudes[i])
-        wanted[key] = firmware_parameters(autopilots[i], policy, alt)
+        alt = None if rtl is None else float(rtl.altitudes_m[i])
+        delay = 0.0 if rtl is None else rtl.land_delay_s
+        wanted[key] = firmware_parameters(autopilots[i], policy, alt, delay)
     params.read({k: list(v) for k, v in wanted.items()})  # types for PARAM_SET
     params.set(wanted)
     out = []
@@ -353,6 +627,45 @@ def apply_failsafe(
         back: Mapping[str, float | None] = {n: params.get(key, n) for n in wanted[key]}
         out.append(FailsafeCheck(names[i], dict(wanted[key]), dict(back)))
     return out
+
+
+def ceiling_of(show: object) -> float:
+    """Highest height a return may climb to: the geofence ceiling less its margin, else
+    ``safety.max_altitude_m`` (m above the ground)."""
+    s = getattr(show, "safety", None)
+    fence = getattr(s, "geofence", None)
+    top = float(getattr(s, "max_altitude_m", 150.0))
+    if fence is not None and getattr(fence, "ceiling_m", None) is not None:
+        top = min(top, float(fence.ceiling_m) - float(getattr(fence, "margin_m", 0.0)))
+    return top
+
+
+@dataclass(frozen=True)
+class SimulatedFlight:
+    """The show as fly flies it, for the forecasts: show times ``(T,)`` s, positions and
+    velocities ``(T, N, 3)`` (show frame ENU, m above the ground, m/s), homes ``(N, 3)``."""
+
+    t_s: FloatArray
+    pos_m: FloatArray
+    vel_m_s: FloatArray
+    home_m: FloatArray
+
+
+def simulated_flight(show: object, response: object | None = None,
+                     dt_s: float = 0.05) -> SimulatedFlight:
+    """The closed loop simulated (anchored, ``response``: the fleet's lag and latency), lifted
+    by ``altitude_m``, homes at the start slots on the ground."""
+    from showctl.show.model import Show
+    from showctl.sim import simulate
+    from showctl.sim.plant import VehicleResponse
+
+    assert isinstance(show, Show)
+    assert response is None or isinstance(response, VehicleResponse)
+    res = simulate(show, dt_s=dt_s, anchoring=True, response=response, record_every=1)
+    lift = np.array([0.0, 0.0, float(show.altitude_m)])
+    home = np.asarray(show.initial_enu_m, dtype=float).copy()
+    return SimulatedFlight(np.asarray(res.t_s, dtype=float), res.pos_enu_m + lift,
+                           np.asarray(res.vel_enu_m_s, dtype=float), home)
 
 
 def link_loss_forecast(
@@ -363,30 +676,29 @@ def link_loss_forecast(
     response: object | None = None,
     every_s: float = 0.5,
     dt_s: float = 0.05,
+    flight: SimulatedFlight | None = None,
 ) -> LinkLossForecast:
-    """:func:`forecast_link_loss` over the show as fly flies it: the closed loop simulated
-    (anchored, ``response``: the fleet's lag and latency), lifted by ``altitude_m``, homes at the
-    start slots on the ground, the show's effective limits."""
+    """:func:`forecast_link_loss` over the show as fly flies it (:func:`simulated_flight`, or
+    ``flight``), the show's effective limits; ``rtl`` designed to keep the show's min distance
+    (:func:`showctl.control.safety.safety_thresholds`) under :func:`ceiling_of`."""
+    from showctl.control.safety import safety_thresholds
     from showctl.show.limits import effective_limits
     from showctl.show.model import Show
-    from showctl.sim import simulate
-    from showctl.sim.plant import VehicleResponse
 
     assert isinstance(show, Show)
-    assert response is None or isinstance(response, VehicleResponse)
-    res = simulate(show, dt_s=dt_s, anchoring=True, response=response, record_every=1)
-    lift = np.array([0.0, 0.0, float(show.altitude_m)])
-    home = np.asarray(show.initial_enu_m, dtype=float).copy()
+    fl = flight or simulated_flight(show, response, dt_s)
     eff = effective_limits(show)
+    th = safety_thresholds(show)
     return forecast_link_loss(
-        res.t_s,
-        res.pos_enu_m + lift,
-        res.vel_enu_m_s,
+        fl.t_s,
+        fl.pos_m,
+        fl.vel_m_s,
         policy=policy or policy_of(show),
         autopilot=autopilot,
-        ground_z_m=home[:, 2].copy(),
-        home_m=home,
+        ground_z_m=fl.home_m[:, 2].copy(),
+        home_m=fl.home_m,
         a_max_m_s2=float(eff.max_horizontal_accel_m_s2),
-        v_max_m_s=float(eff.max_horizontal_speed_m_s),
         every_s=every_s,
+        keep_m=max(th.min_distance_m, th.rho_min_m),
+        ceiling_m=ceiling_of(show),
     )

@@ -59,12 +59,7 @@ from showctl.flight.discovery import (
     unsigned_networks,
     warn_unsigned,
 )
-from showctl.flight.failsafe import (
-    apply_failsafe,
-    link_loss_forecast,
-    policy_of,
-    rtl_altitudes_m,
-)
+from showctl.flight.failsafe import apply_failsafe, policy_of, rtl_altitudes_m
 from showctl.flight.gate import FleetParams, gate_checks, measured_response, read_fleet_limits
 from showctl.flight.logs import StreamingFlyLog
 from showctl.flight.outcome import (
@@ -106,6 +101,7 @@ from showctl.link import messages as msgs
 from showctl.link.fleet import Fleet, FleetBackend, Key, LinkNote, StatusText, Vehicle
 from showctl.outputs import jsonable
 from showctl.preflight import live_checks
+from showctl.preflight.live import link_loss_report
 from showctl.show.limits import effective_limits
 from showctl.show.model import Show
 from showctl.sim.backend import Setpoints
@@ -587,12 +583,22 @@ class Flight:
         policy = policy_of(self.show)
         info: dict[str, Any] = {"policy": policy}
         self.gate_report["link_loss"] = info
+        vehicles = [self._vehicle(k) for k in range(self.n)]
+        plan = None
+        if self.n <= FORECAST_MAX_DRONES:  # preflight's link_loss check, with the fleet's response
+            flavor = vehicles[0].autopilot.name if vehicles else "px4"
+            rep = link_loss_report(self.show, autopilot=flavor, response=response)
+            plan = rep.forecast.rtl
+            info["forecast"] = rep.figures()
+            found = rep.finding()
+            if found is not None:
+                info["finding"] = found.as_dict()
+                if "link_loss" not in self.cfg.ignore_checks:
+                    raise RefusalError("refusing to arm: " + found.message, ("link_loss",))
         if not params.available:
             info["set"] = False
             info["why"] = "this backend has no MAVLink parameter protocol"
             return
-        vehicles = [self._vehicle(k) for k in range(self.n)]
-        alts = rtl_altitudes_m(self.start_m[:, 2], policy).tolist()
         with params:
             checks = apply_failsafe(
                 params,
@@ -600,23 +606,13 @@ class Flight:
                 [v.autopilot.name for v in vehicles],
                 [v.name() for v in vehicles],
                 policy,
-                alts,
+                plan if plan is not None else rtl_altitudes_m(self.start_m[:, 2], policy).tolist(),
             )
         info["set"] = True
         info["vehicles"] = [
             {"vehicle": c.vehicle, "wanted": c.wanted, "read_back": c.read_back, "ok": c.ok}
             for c in checks
         ]
-        if self.n <= FORECAST_MAX_DRONES:
-            flavor = vehicles[0].autopilot.name if vehicles else "px4"
-            fc = link_loss_forecast(self.show, autopilot=flavor, response=response, every_s=1.0)
-            info["forecast"] = {
-                "autopilot": flavor,
-                "loss_t_s": fc.loss_t_s,
-                "min_distance_m": fc.min_distance_m,
-                "drones": list(fc.drones),
-                "at_t_s": fc.at_t_s,
-            }
         bad = [c for c in checks if not c.ok]
         if bad:
             raise RefusalError(

@@ -12,17 +12,23 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from showctl.flight.placement import assign_statuses
-from showctl.preflight.report import CheckId, Finding
+from showctl.preflight.report import CheckId, Finding, PreflightReport
 from showctl.show.model import Show
 from showctl.vehicle_status import VehicleStatus
 
 if TYPE_CHECKING:
-    from showctl.flight.failsafe import LinkLossForecast
+    from showctl.control.safety import SafetyThresholds
+    from showctl.flight.failsafe import (
+        FailsafeCheck,
+        LinkLossAction,
+        LinkLossForecast,
+        SimulatedFlight,
+    )
     from showctl.sim.plant import VehicleResponse
 
 MAX_HEARTBEAT_AGE_S = 3.0
@@ -165,47 +171,63 @@ def _vehicle_findings(
 
 
 # --- the vehicles' own link-loss failsafe ----------------------------------------------------
-LINK_LOSS_CHECK = "link_loss"
-"""Check id of the link-loss forecast (a :data:`showctl.preflight.CheckId` once registered)."""
+LINK_LOSS_CHECK: CheckId = "link_loss"
+"""Check id of the link-loss forecast."""
+FAILSAFE_CHECK: CheckId = "failsafe"
+"""Check id of the vehicles' failsafe parameters (live)."""
+POLICIES: tuple[LinkLossAction, ...] = ("rtl", "land")
+"""Every policy the firmwares offer here (:class:`showctl.flight.failsafe.LinkLossPolicy`)."""
 
 
 @dataclass(frozen=True)
 class LinkLossReport:
-    """The forecast of a total loss of the ground station for a show.
+    """The forecast of a total loss of the ground station for a show, for one firmware.
 
     Attributes
     ----------
     action
         The show's ``safety.link_loss.action``.
     autopilot
-        The firmware forecast (``px4`` or ``ardupilot``: their descent speeds and reactions).
+        The firmware forecast (``px4`` or ``ardupilot``: their reactions and speeds).
     forecast
         The configured policy's worst moment (:class:`showctl.flight.failsafe.LinkLossForecast`).
     alternatives
-        Every firmware policy's worst minimum distance, m (the configured one included).
-    rho_min_m
-        ``controller.avoidance.rho_min``: below it, the loss ends in a collision.
+        The worst minimum distance of every firmware policy forecast, m (the configured one
+        always; the others only when the configured one breaks a threshold).
+    thresholds
+        The show's :class:`showctl.control.safety.SafetyThresholds`.
     """
 
     action: str
     autopilot: str
     forecast: LinkLossForecast
     alternatives: dict[str, float]
-    rho_min_m: float
+    thresholds: SafetyThresholds
+
+    @property
+    def rho_min_m(self) -> float:
+        return self.thresholds.rho_min_m
+
+    @property
+    def verdict(self) -> str:
+        """``ok``, ``below_min_distance`` or ``collision`` (:meth:`SafetyThresholds.classify`)."""
+        return self.thresholds.classify(self.forecast.min_distance_m)
 
     @property
     def safe(self) -> bool:
-        """The configured policy keeps every pair at least rho_min apart."""
-        return self.forecast.min_distance_m >= self.rho_min_m
+        """The configured policy keeps every pair at least ``safety.min_distance_m`` (and
+        rho_min) apart."""
+        return self.verdict == "ok"
 
     @property
     def any_safe(self) -> bool:
-        """Some policy the firmware offers keeps every pair at least rho_min apart."""
-        return any(v >= self.rho_min_m for v in self.alternatives.values())
+        """Some policy the firmware offers keeps every pair that far apart."""
+        return any(self.thresholds.classify(v) == "ok" for v in self.alternatives.values())
 
     def message(self) -> str:
         """One sentence for the operator."""
         f = self.forecast
+        th = self.thresholds
         head = (
             f"a total loss of the ground station at t = {f.loss_t_s:.1f} s ({self.autopilot}, "
             f"link_loss {self.action}) brings drones {f.drones[0]} and {f.drones[1]} to "
@@ -213,24 +235,38 @@ class LinkLossReport:
         )
         if self.safe:
             return head
+        broke = th.rho_min_label() if self.verdict == "collision" else th.min_distance_label()
+        head = f"{head}, below {broke}"
         if self.any_safe:
             best = max(self.alternatives, key=lambda k: self.alternatives[k])
-            return (f"{head}, below rho_min {self.rho_min_m:g} m; safety.link_loss.action: "
-                    f"{best} keeps {self.alternatives[best]:.3g} m")
-        return (f"{head}, below rho_min {self.rho_min_m:g} m; no policy the firmware offers "
-                "keeps this show safe: " + ", ".join(
-                    f"{k} {v:.3g} m" for k, v in sorted(self.alternatives.items())))
+            return (f"{head}; safety.link_loss.action: {best} keeps "
+                    f"{self.alternatives[best]:.3g} m")
+        return (f"{head}; no policy the firmware offers keeps this show safe: " + ", ".join(
+            f"{k} {v:.3g} m" for k, v in sorted(self.alternatives.items())))
 
     def finding(self) -> Finding | None:
-        """A ``link_loss`` finding when the configured policy ends below rho_min (None: safe,
-        or the check id not yet registered in :data:`showctl.preflight.CHECK_IDS`)."""
-        from showctl.preflight.report import CHECK_IDS
-
-        if self.safe or LINK_LOSS_CHECK not in CHECK_IDS:
+        """A ``link_loss`` finding when the configured policy ends below a threshold."""
+        if self.safe:
             return None
         f = self.forecast
-        return Finding(cast(CheckId, LINK_LOSS_CHECK), f.drones, f.loss_t_s, f.min_distance_m,
-                       self.rho_min_m, self.message(), "m")
+        th = self.thresholds
+        limit = th.rho_min_m if self.verdict == "collision" else th.min_distance_m
+        return Finding(LINK_LOSS_CHECK, f.drones, f.loss_t_s, f.min_distance_m, limit,
+                       self.message(), "m")
+
+    def figures(self) -> dict[str, object]:
+        """JSON-friendly figures (SI units in the names)."""
+        f = self.forecast
+        out: dict[str, object] = {
+            "autopilot": self.autopilot, "action": self.action,
+            "min_distance_m": f.min_distance_m, "loss_t_s": f.loss_t_s,
+            "drones": list(f.drones), "at_t_s": f.at_t_s, "verdict": self.verdict,
+            "alternatives_m": dict(self.alternatives),
+        }
+        if f.rtl is not None:
+            out["rtl_altitudes_m"] = [float(a) for a in f.rtl.altitudes_m]
+            out["rtl_land_delay_s"] = f.rtl.land_delay_s
+        return out
 
 
 def link_loss_report(
@@ -238,23 +274,125 @@ def link_loss_report(
     *,
     autopilot: str = "px4",
     response: VehicleResponse | None = None,
-    every_s: float = 0.5,
+    every_s: float = 1.0,
+    flight: SimulatedFlight | None = None,
 ) -> LinkLossReport:
-    """Forecast the show's link-loss policy, and every other one, for ``autopilot``."""
+    """Forecast the show's link-loss policy for ``autopilot``; when it breaks a threshold,
+    every other policy too (to say which one would do, or that none does)."""
     from dataclasses import replace
 
-    from showctl.flight.failsafe import link_loss_forecast, policy_of
+    from showctl.control.safety import safety_thresholds
+    from showctl.flight.failsafe import link_loss_forecast, policy_of, simulated_flight
 
     policy = policy_of(show)
-    alternatives: dict[str, float] = {}
-    configured = None
-    for action in ("land", "rtl"):
-        pol = replace(policy, action=action)
-        fc = link_loss_forecast(show, autopilot=autopilot, policy=pol, response=response,
-                                every_s=every_s)
-        alternatives[action] = fc.min_distance_m
-        if action == policy.action:
-            configured = fc
-    assert configured is not None
-    return LinkLossReport(policy.action, autopilot, configured, alternatives,
-                          float(show.controller.avoidance.rho_min))
+    th = safety_thresholds(show)
+    fl = flight or simulated_flight(show, response)
+    configured = link_loss_forecast(show, autopilot=autopilot, policy=policy, every_s=every_s,
+                                    flight=fl)
+    alternatives: dict[str, float] = {policy.action: configured.min_distance_m}
+    if th.classify(configured.min_distance_m) != "ok":
+        for action in POLICIES:
+            if action not in alternatives:
+                fc = link_loss_forecast(show, autopilot=autopilot, every_s=every_s, flight=fl,
+                                        policy=replace(policy, action=action))
+                alternatives[action] = fc.min_distance_m
+    return LinkLossReport(policy.action, autopilot, configured, alternatives, th)
+
+
+def link_loss_checks(
+    show: Show,
+    autopilots: Sequence[str] = ("px4", "ardupilot"),
+    *,
+    response: VehicleResponse | None = None,
+    every_s: float = 1.0,
+) -> tuple[PreflightReport, dict[str, LinkLossReport]]:
+    """The ``link_loss`` check: the forecast for every firmware in ``autopilots`` (one finding
+    each that breaks a threshold); figures ``link_loss`` (the worst firmware's, with
+    ``per_autopilot``)."""
+    from showctl.flight.failsafe import simulated_flight
+
+    fl = simulated_flight(show, response)
+    reports = {ap: link_loss_report(show, autopilot=ap, every_s=every_s, flight=fl)
+               for ap in autopilots}
+    rep = PreflightReport(checks=[LINK_LOSS_CHECK])
+    for r in reports.values():
+        f = r.finding()
+        if f is not None:
+            rep.findings.append(f)
+    if reports:
+        worst = min(reports.values(), key=lambda r: r.forecast.min_distance_m)
+        rep.figures["link_loss"] = worst.figures() | {
+            "per_autopilot": {ap: r.figures() for ap, r in reports.items()}}
+    return rep, reports
+
+
+def failsafe_wanted(show: Show, report: LinkLossReport) -> list[dict[str, float]]:
+    """Per show drone: the failsafe parameters its vehicle must hold for the show's policy."""
+    from showctl.flight.failsafe import firmware_parameters, policy_of
+
+    policy = policy_of(show)
+    plan = report.forecast.rtl
+    return [
+        firmware_parameters(report.autopilot, policy,
+                            None if plan is None else float(plan.altitudes_m[i]),
+                            0.0 if plan is None else plan.land_delay_s)
+        for i in range(show.n)
+    ]
+
+
+def failsafe_findings(checks: Sequence[FailsafeCheck], drones: Sequence[int]) -> list[Finding]:
+    """A ``failsafe`` finding for every vehicle whose parameters differ from the policy
+    (``drones``: 1-based show drone of each check)."""
+    return [Finding(FAILSAFE_CHECK, (d,), None, None, None,
+                    "failsafe parameters differ from safety.link_loss: " + c.problem())
+            for c, d in zip(checks, drones, strict=True) if not c.ok]
+
+
+def read_failsafe(
+    show: Show,
+    statuses: Sequence[VehicleStatus],
+    vehicle_of_drone: Sequence[int],
+    wanted_of: dict[str, list[dict[str, float]]],
+    *,
+    udp: Sequence[str] = (),
+    tcp: Sequence[str] = (),
+    flavor: str = "auto",
+    signing_key: str | None = None,
+    timeout_s: float = 10.0,
+) -> list[tuple[int, FailsafeCheck]]:
+    """Read every assigned vehicle's failsafe parameters (PARAM_REQUEST_READ, never a
+    PARAM_SET) and hold them against ``wanted_of[autopilot][drone]``
+    (:func:`failsafe_wanted`); ``(1-based drone, check)`` per vehicle read."""
+    from showctl.errors import LinkError
+    from showctl.flight.discovery import discover
+    from showctl.flight.failsafe import FailsafeCheck
+    from showctl.flight.gate import FleetParams
+    from showctl.link.fleet import open_fleet
+
+    rows: list[tuple[int, tuple[int, int], str, dict[str, float]]] = []
+    for i, k in enumerate(vehicle_of_drone):
+        if k < 0 or k >= len(statuses):
+            continue
+        st = statuses[int(k)]
+        want = wanted_of.get(st.autopilot)
+        if want is None:
+            continue
+        name = f"drone {i + 1} (sysid {st.sysid})"
+        rows.append((i + 1, (int(st.network), int(st.sysid)), name, want[i]))
+    if not rows:
+        return []
+    fleet = open_fleet(udp=udp, tcp=tcp, signing_key=signing_key, flavor=flavor)
+    try:
+        try:
+            discover(fleet, show, timeout_s=timeout_s, abort_level=lambda: 0)
+        except LinkError:  # the survey already reported who is missing: read who is there
+            pass
+        with FleetParams(fleet) as params:
+            if not params.available:
+                return []
+            params.read({key: list(want) for _, key, _, want in rows})
+            return [(d, FailsafeCheck(name, dict(want),
+                                      {n: params.get(key, n) for n in want}))
+                    for d, key, name, want in rows]
+    finally:
+        fleet.close()
