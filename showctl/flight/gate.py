@@ -9,6 +9,28 @@ What fly runs before it arms anything:
    (:class:`showctl.sim.plant.VehicleResponse`);
 3. the live checks (in :mod:`showctl.flight.sequence`, which owns the fleet).
 
+What the closed loop simulates is what fly flies:
+
+* **From where the show clock starts**: the show phase from the start positions at show height
+  (:func:`showctl.preflight.closed_loop.hold_positions_m`: over each start slot at the first
+  formation's height, at rest), as fly holds the drones before the show clock and as the
+  report's ``predicted`` figures are simulated; the same thresholds
+  (:func:`showctl.control.safety.safety_thresholds`) and the same phase as ``showctl
+  preflight`` (``sim.phase`` of the figures says so). The takeoff before it is flown by each
+  autopilot's own takeoff command, in waves of slots at least ``2 rho_min`` apart
+  (:func:`showctl.flight.placement.takeoff_waves`), at most at the show's climb speed; it is
+  checked by the plan checks ``takeoff`` and ``battery`` (:mod:`showctl.preflight.plan`), not
+  here: a fast climb to the first formation is not the show's vertical speed.
+* **Through the setpoint mode flown** (``setpoint``): with ``full-state`` (fly's default) the
+  law closes its loop on the commanded state, a double integrator of its own acceleration, and
+  the vehicle's lag and the link's latency are taken out of that loop by the model of the
+  vehicle and the lead (:mod:`showctl.flight.commanded`); the simulated vehicles of the law's
+  loop are then the ideal ones (``sim.plant`` with lag and latency 0), the barrier (``method:
+  barrier``) still assuming the measured response. With ``velocity``, ``acceleration``,
+  ``velocity+accel`` or no mode given the law acts through the lag and the latency: the
+  simulated vehicles have them (a law whose gains do not tolerate the lag shows it here as
+  growing oscillation).
+
 Any finding refuses to arm unless its check id is in the operator's ignore list
 (``--ignore-check ID,...``; ids from :data:`showctl.preflight.CHECK_IDS`); the report records what
 was ignored.
@@ -35,6 +57,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from showctl.control.safety import SafetyThresholds, safety_thresholds
 from showctl.errors import UsageError
 from showctl.link.fleet import Fleet, Key
+from showctl.link.messages import FULL_STATE
 from showctl.preflight import CHECK_IDS, Finding, closed_loop_checks, static_checks
 from showctl.show.model import Show
 from showctl.sim.plant import VehicleResponse
@@ -355,13 +378,18 @@ def gate_checks(
     response: VehicleResponse | None = None,
     ignore: Iterable[str] = (),
     dt_s: float | None = None,
+    setpoint: str | None = None,
 ) -> GateResult:
-    """Static, plan and simulated closed-loop checks with the fleet's limits and response."""
+    """Static, plan and simulated closed-loop checks with the fleet's limits and response,
+    through the setpoint mode flown (``setpoint``, fly's ``--setpoint``; None: the lag and
+    latency in the law's loop), from the start positions at show height (module docstring)."""
     ign = set(ignore)
     th = safety_thresholds(show)
     flown = show if limits is None else show_with_limits(show, limits)
     rep = static_checks(show)
     kw: dict[str, Any] = {} if dt_s is None else {"dt_s": dt_s}
+    if setpoint == FULL_STATE and response is not None:
+        kw["plant"] = VehicleResponse()  # the commanded state: the model takes the lag out
     loop = closed_loop_checks(flown, response=response, **kw)
     blocking: list[Finding] = []
     ignored: list[Finding] = []
@@ -378,4 +406,5 @@ def gate_checks(
         figures["fleet_limits"] = limits
         figures["limits_simulated"] = flown.limits
     figures["response"] = response
+    figures["setpoint"] = setpoint
     return GateResult(tuple(blocking), tuple(ignored), tuple(warnings), flown, response, figures)
