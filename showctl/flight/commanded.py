@@ -71,6 +71,9 @@ integration). The trim is for the offset a vehicle settles at while holding (PX4
 integrated during a transition it stores the lag model's transient error and releases it as an
 overshoot after the stop (measured on the 25-drone grid show: 1.05 m final formation error with
 an always-on trim, 0.5 m with this gate, the estimator walk switched off or not)."""
+MAX_STEP_S = 0.5
+"""A tick's step is the show time since the last one, at most this (a stalled loop does not
+integrate the commanded state over the stall in one step), s."""
 MAX_AGE_PREDICTION_S = 0.5
 """Telemetry ages are compensated up to this (older states are stale: predicted elsewhere), s."""
 
@@ -236,6 +239,11 @@ class CommandedState:
         self.n = int(n)
         self.limits = limits
         self.dt_s = float(dt_s)
+        self.t_s: float | None = None
+        """Show time of the last tick, s (None before the first)."""
+        self.step_s = self.dt_s
+        """The last tick's step: the show time since the tick before (the loop period when the
+        loop keeps up, longer after an overrun), s. Every integration uses it."""
         lag = np.zeros(self.n) if lag_s is None else np.asarray(lag_s, dtype=float)
         self.lag_s = np.clip(np.nan_to_num(lag), 0.0, 5.0)
         self.delay_ticks = np.rint(self.lag_s / self.dt_s).astype(np.int64)
@@ -262,23 +270,37 @@ class CommandedState:
         """``(N,)`` how long each commanded speed has stayed below ``trim_max_speed_m_s``, s."""
         self.resyncs = np.zeros(self.n, dtype=np.int64)
         self.max_mismatch_m = 0.0
-        depth = int(self.delay_ticks.max(initial=0)) + 1
-        # streamed (pos, vel) of the last ticks, newest last: the model of where each vehicle is
+        depth = int(self.delay_ticks.max(initial=0)) + 3
+        # streamed (pos, vel) of the last ticks and their show times, newest last: the model of
+        # where each vehicle is
         self._hist_p = np.full((depth, self.n, 3), np.nan)
         self._hist_v = np.zeros((depth, self.n, 3))
+        self._hist_t = np.full(depth, -np.inf)
         self._rows = np.arange(self.n)
         self.filter = BarrierFilter(barrier, self.n) if barrier is not None else None
 
     def model(self) -> tuple[FloatArray, FloatArray]:
         """Where each vehicle should be now, ``(N, 3)`` m and m/s: the setpoint streamed its
-        lag (plus the tick it was sent in) ago."""
-        idx = self._hist_p.shape[0] - 1 - self.delay_ticks
+        lag (plus the loop period it was sent in) ago, by show time, so late ticks do not shift
+        the model (the oldest one kept when none is that old)."""
+        now = self._hist_t[-1] + self.step_s if self.t_s is None else self.t_s
+        target = now - self.lag_s - self.dt_s + 1e-6
+        idx = np.searchsorted(self._hist_t, target, side="right") - 1
+        idx = np.clip(idx, 0, self._hist_t.shape[0] - 1)
         return self._hist_p[idx, self._rows], self._hist_v[idx, self._rows]
 
-    def sync(self, pos_m: FloatArray, vel_m_s: FloatArray, active: BoolArray
-             ) -> tuple[FloatArray, FloatArray, BoolArray]:
+    def _tick(self, t_s: float | None) -> None:
+        """Advance the clock to show time ``t_s`` (None: one loop period)."""
+        last = self.t_s
+        now = (self.dt_s if last is None else last + self.dt_s) if t_s is None else float(t_s)
+        self.step_s = self.dt_s if last is None else min(max(now - last, 1e-3), MAX_STEP_S)
+        self.t_s = now
+
+    def sync(self, pos_m: FloatArray, vel_m_s: FloatArray, active: BoolArray,
+             t_s: float | None = None) -> tuple[FloatArray, FloatArray, BoolArray]:
         """Start, stop and re-sync the commanded states against the measured ``(N, 3)`` states
-        (predicted to now by their telemetry age).
+        (predicted to now by their telemetry age) at show time ``t_s`` (s; None: one loop
+        period after the last tick). Starts the tick: :meth:`advance` and :meth:`lead` follow.
 
         Returns
         -------
@@ -288,6 +310,8 @@ class CommandedState:
         resynced
             ``(N,)`` drones re-synced this tick.
         """
+        self._tick(t_s)
+        dt = self.step_s
         act = np.asarray(active, dtype=bool) & np.isfinite(pos_m).all(axis=1) & np.isfinite(
             vel_m_s).all(axis=1)
         new = act & ~self.live
@@ -302,9 +326,9 @@ class CommandedState:
         self.pos_m[~act] = np.nan
         self.vel_m_s[~act] = 0.0
         if self.bias_tau_s > 0:
-            rate = (pos_m - self._last_x) / self.dt_s
+            rate = (pos_m - self._last_x) / dt
             ok = act & np.isfinite(rate).all(axis=1)
-            kb = 1.0 - math.exp(-self.dt_s / self.bias_tau_s)
+            kb = 1.0 - math.exp(-dt / self.bias_tau_s)
             b = self.bias_m_s
             self.bias_m_s = np.where(ok[:, None], b + (vel_m_s - rate - b) * kb,
                                      np.where(act[:, None], b, 0.0))
@@ -327,18 +351,18 @@ class CommandedState:
         if act.any():
             self.max_mismatch_m = max(self.max_mismatch_m, float(d[act].max()))
         self.mismatch_m = gap
-        k = 1.0 - math.exp(-self.dt_s / self.mismatch_tau_s) if self.mismatch_tau_s > 0 else 1.0
+        k = 1.0 - math.exp(-dt / self.mismatch_tau_s) if self.mismatch_tau_s > 0 else 1.0
         fm = self.filtered_mismatch_m
         self.filtered_mismatch_m = np.where(act[:, None], fm + (gap - fm) * k, 0.0)
         slow = np.linalg.norm(self.vel_m_s, axis=1) < self.trim_max_speed_m_s
-        self.quiet_s = np.where(act & slow, self.quiet_s + self.dt_s, 0.0)
+        self.quiet_s = np.where(act & slow, self.quiet_s + dt, 0.0)
         on = (self.trim_tau_s > 0) & (self.quiet_s >= self.trim_quiet_s)
         moving = act & (self.trim_tau_s > 0) & ~on
         if moving.any():  # released while moving: it must not carry a transient into a hold
             tau = self.trim_tau_s[moving]
-            self.trim_m[moving] *= np.exp(-self.dt_s / tau)[:, None]
+            self.trim_m[moving] *= np.exp(-dt / tau)[:, None]
         if on.any():  # integral of the mismatch, bounded (a stuck vehicle re-syncs)
-            rate = np.where(on, self.dt_s / np.where(on, self.trim_tau_s, 1.0), 0.0)
+            rate = np.where(on, dt / np.where(on, self.trim_tau_s, 1.0), 0.0)
             trim = self.trim_m - gap * rate[:, None]
             tn = np.linalg.norm(trim, axis=1, keepdims=True)
             trim = trim * np.minimum(1.0, self.resync_to_m / np.maximum(tn, 1e-12))
@@ -352,8 +376,8 @@ class CommandedState:
         """Integrate the live drones' commanded state over one tick with the law's ``(N, 3)``
         acceleration (saturated against the commanded velocity; with ``method: barrier`` then
         filtered on the measured ``pos_m``, ``vel_m_s``); returns the acceleration used, m/s^2
-        (zero where not live)."""
-        dt = self.dt_s
+        (zero where not live). Integrated over the tick's step (:attr:`step_s`)."""
+        dt = self.step_s
         live = self.live
         a = np.where(live[:, None], np.nan_to_num(accel_m_s2), 0.0)
         v = np.where(live[:, None], self.vel_m_s, 0.0)
@@ -374,8 +398,10 @@ class CommandedState:
         vel = clip_velocity(self.vel_m_s + accel_m_s2 * lag, self.limits)
         self._hist_p = np.roll(self._hist_p, -1, axis=0)
         self._hist_v = np.roll(self._hist_v, -1, axis=0)
+        self._hist_t = np.roll(self._hist_t, -1)
         self._hist_p[-1] = pos
         self._hist_v[-1] = vel
+        self._hist_t[-1] = self.dt_s if self.t_s is None else self.t_s
         return pos + self.trim_m, vel + self.bias_m_s
 
 

@@ -134,6 +134,9 @@ def full_state_setpoints(
     ----------
     pos_m, vel_m_s
         ``(N, 3)`` measured positions (lifted; stale rows predicted) and velocities.
+    dt_s
+        The loop period, s (the commanded state integrates over the show time since its last
+        tick, :attr:`CommandedState.step_s`).
     age_s
         ``(N,)`` telemetry age of each position, s (compensated up to 0.5 s; with ``method:
         barrier`` the measured states' filter predicts each one to now by its age itself).
@@ -141,8 +144,10 @@ def full_state_setpoints(
         ``(N,)`` drones in consensus / told to stop (they get a zero velocity).
     """
     x = predict_measured(pos_m, vel_m_s, age_s, stale)
-    law_p, law_v, resynced = commanded.sync(x, vel_m_s, active)
-    sp = show_setpoints(controller, show, t_s, law_p, law_v, dt_s, lift_m=lift_m,
+    law_p, law_v, resynced = commanded.sync(x, vel_m_s, active, t_s)
+    # the law over the tick's actual step: a late tick (an overrun, a loaded machine) must not
+    # leave the commanded state behind the show clock
+    sp = show_setpoints(controller, show, t_s, law_p, law_v, commanded.step_s, lift_m=lift_m,
                         active=active, stale=stale)
     if commanded.filter is not None:  # the barrier predicts each measured state by its age
         commanded.filter.age_s = np.where(stale, 0.0, np.nan_to_num(age_s, nan=np.inf))

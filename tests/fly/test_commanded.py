@@ -466,3 +466,40 @@ def test_the_flown_vs_simulated_line():
         "flown vs simulate (full-state): max tracking error 0.22 m (simulate 0.00 m), "
         "final formation error 0.07 m (simulate 0.00 m)")
     assert predicted_line({"outcome": "refused"}) == ""
+
+
+def _fly_late_ticks(periods_s: list[float], *, with_times: bool) -> float:
+    """Fly the issue's show on vehicles that are their streamed setpoint 0.55 s late (by time),
+    the loop ticking at the given periods in turn; returns the max tracking error, m."""
+    show = load_show(DATA / "trace_line_3_complete.yaml")
+    dt, lag = 0.05, 0.55
+    ctrl = controller_from_show(show, True, dt_s=dt)
+    n = show.n
+    lift = np.array([0.0, 0.0, float(show.altitude_m)])
+    cs = CommandedState(n, ctrl.params.limits, np.full(n, lag), dt)
+    x = np.asarray(show.initial_enu_m, float) + lift
+    x[:, 2] = np.asarray(show.reference.h(0.0))[:, 2] + lift[2]
+    sent: list[tuple[float, np.ndarray, np.ndarray]] = [(-1e9, x.copy(), np.zeros((n, 3)))]
+    v = np.zeros((n, 3))
+    on = np.ones(n, dtype=bool)
+    t, k, worst = 0.0, 0, 0.0
+    while t < float(show.duration_s):
+        late = [s for s in sent if s[0] <= t - lag]  # the vehicle: its setpoint, lag late
+        x, v = late[-1][1], late[-1][2]
+        worst = max(worst, float(np.linalg.norm(x - (np.asarray(show.reference.h(t)) + lift),
+                                                axis=1).max()))
+        sp = full_state_setpoints(cs, ctrl, show, t if with_times else k * dt, x, v,
+                                  np.zeros(n), dt, lift_m=lift, active=on, stale=~on)
+        sent.append((t, sp.pos_enu_m.copy(), sp.vel_enu_m_s.copy()))
+        t += periods_s[k % len(periods_s)]
+        k += 1
+    return worst
+
+
+def test_late_ticks_do_not_leave_the_commanded_state_behind_the_show_clock():
+    # a loaded machine: the loop ticks at 50 then 150 ms (as fly did on 25 drones at speedup 3)
+    regular = _fly_late_ticks([0.05], with_times=True)
+    late = _fly_late_ticks([0.05, 0.15], with_times=True)
+    assert late < regular + 0.15, (regular, late)
+    # integrating one nominal period per tick instead falls behind the reference
+    assert _fly_late_ticks([0.05, 0.15], with_times=False) > late + 0.5
