@@ -12,13 +12,19 @@ otherwise (numba is an optional speed-up, never required). Compiled functions us
 ``docs/performance.md``) and writes the cache beside the sources; later runs load it.
 
 * :mod:`showctl.kernel.law`: the law (consensus over the CSR graph, APF pairs, tangential term,
-  saturation) for one tick.
+  saturation) for one tick (what ``fly`` and the numpy-plant loops call).
 * :mod:`showctl.kernel.metrics`: the per-frame metrics (chord closest approach of the listed
-  pairs, formation and tracking figures, control effort).
-* :mod:`showctl.kernel.loop`: the fused block of ticks ``simulate`` runs (law + exact double
-  integrator + metrics), which hands back to Python for every rare event (a pair-list rebuild,
-  an undecided formation error, a non-finite state).
-* :mod:`showctl.kernel.barrier`: the barrier filter's pair test over the predicted paths.
+  pairs, formation and tracking figures, control effort, the exact diameter).
+* :mod:`showctl.kernel.pairs`: pairs within a radius on a cell grid (Verlet-list rebuilds,
+  preflight's static checks).
+* :mod:`showctl.kernel.reference`: the show's reference sampled in blocks.
+* :mod:`showctl.kernel.loop`: ``simulate``'s ticks, thousands per call (reference, law, exact
+  double integrator, streaming metrics, one pair list for the law and the monitor), handing
+  back to Python only for rare events (a grid too sparse for cells, a non-finite state, a full
+  buffer of close pairs).
+
+The barrier safety filter (:mod:`showctl.control.safety`) is not compiled: its cost is the
+numpy construction of its predicted paths, and its discrete choices ride the safety boundary.
 """
 
 from __future__ import annotations

@@ -1,13 +1,15 @@
-"""The compiled path of :func:`showctl.sim.simulate`: blocks of ticks in
-:func:`showctl.kernel.loop.run_block`, the rare ticks in the reference's Python.
+"""The compiled path of :func:`showctl.sim.simulate`: runs of up to 4096 ticks in
+:func:`showctl.kernel.loop.run_ticks`, the rare ticks in the reference's Python.
 
 Used when the kernel is numba (:func:`showctl.kernel.kernel_name`), the plant is the ideal
-double integrator, there is no safety filter (``method: apf``) and the reference is sampled in
-blocks (:class:`showctl.sim.loop.BlockReference`). Every tick the kernel declines (a Verlet-list
-rebuild, a non-finite state, a full buffer) is run by the reference code itself
-(``FormationController.step``, ``FlightMonitor.update``, the plant) on the same state, so the
-two paths share their state and differ only by rounding (tests hold them to 1e-9).
-"""
+double integrator, there is no safety filter (``method: apf``) and the reference is a plain
+keyframes + sinusoids one (:class:`showctl.kernel.reference.CompiledSampler`). The kernel
+evaluates the reference in place, keeps its own pair list for the law and the monitor, and
+computes the first and the last frames too. Every tick it declines (a grid too sparse for
+cells, a non-finite state, a full buffer) is run by the reference code itself
+(``FormationController.step``, ``FlightMonitor.update``, the plant) on the same state, after
+which the reference rebuilds its own lists; the two paths differ only by rounding (tests hold
+them to 1e-9)."""
 
 from __future__ import annotations
 

@@ -194,3 +194,68 @@ def test_compiled_reference_sampler(name: str, t0: float, dt: float) -> None:
 
 
 _SHOWN: dict[str, Show] = {}
+
+
+def _scatter_raw(n: int, seed: int, box_m: float, close_m: float, duration_s: float
+                 ) -> dict[str, Any]:
+    """``n`` drones at random in a ``box_m`` cube, two of them ``close_m`` apart."""
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(0.0, box_m, (n, 3)) + [0, 0, 20.0]
+    start[1] = start[0] + [close_m, 0.0, 0.0]
+    raw = grid_raw(n, seed, 2.5, {"kind": "ring"}, duration_s)
+    raw["initial"] = start.round(4).tolist()
+    raw["formations"] = [{"t": 0, "offsets": start.round(4).tolist()}]
+    return raw
+
+
+@pytest.mark.timeout(300)
+def test_sparse_domain_hands_ticks_to_the_reference() -> None:
+    # a close pair in a 2 km cube: a cell grid of the pair's radius would have millions of
+    # cells, so the kernel hands those ticks to the numpy reference (STOP_LIST) and resumes
+    show = load_show_dict(_scatter_raw(60, 3, 2000.0, 2.0, 1.0), path="<sparse>")
+    a, b = both(show)
+    assert_same(a, b)
+    assert a.metrics.min_inter_drone_distance_m < 2.5
+
+
+@pytest.mark.timeout(300)
+def test_many_close_pairs_fill_and_flush_the_hits_buffer() -> None:
+    # 64 drones 0.5 m apart (rho_min 1 m): hundreds of colliding pairs a tick, so the
+    # kernel's buffer of close pairs fills and is flushed many times (STOP_HITS_FULL)
+    show = load_show_dict(grid_raw(64, 2, 0.5, {"kind": "knn", "k": 6}, 1.0), path="<dense>")
+    a, b = both(show)
+    assert_same(a, b)
+    assert a.metrics.collisions > 100
+
+
+@pytest.mark.timeout(300)
+def test_spreading_formation_widens_the_list() -> None:
+    # a 300-drone grid spreading from 2.5 m to 10 m: the monitor's threshold outgrows the
+    # law's radius, so the list is rebuilt wider inside the kernel
+    raw = grid_raw(300, 4, 2.5, {"kind": "knn", "k": 6}, 8.0)
+    raw["formations"][1]["offsets"] = (np.asarray(raw["formations"][0]["offsets"]) * 4.0
+                                       ).round(4).tolist()
+    raw["limits"] = {"max_speed_m_s": 15, "max_accel_m_s2": 8}
+    show = load_show_dict(raw, path="<spread>")
+    a, b = both(show)
+    assert_same(a, b)
+    assert a.step_min_distance_m[-1] > 4.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(name=st.sampled_from(["paper_triangle", "paper_sinusoid", "showcase_25",
+                             "antipodal_12"]),
+       t=st.floats(-5.0, 200.0))
+def test_reference_in_place(name: str, t: float) -> None:
+    from showctl.kernel.loop import ref_into
+    from showctl.kernel.reference import CompiledSampler
+
+    ref = _SHOWN.setdefault(name, load_show(SHOWS / f"{name}.yaml")).reference
+    s = CompiledSampler.of(ref)
+    assert s is not None
+    n = ref.n
+    got = [np.empty((n, 3)) for _ in range(3)]
+    ref_into(float(t), s.kt, s.hold, s.off, s.mot, s.amp, np.cos(s.phase), np.sin(s.phase),
+             *got)
+    for a, b in zip(ref.state(float(t)), got, strict=True):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-9)
