@@ -29,6 +29,12 @@ from showctl.show import load_show_dict
 
 def grid_show(side: int, duration_s: float, spacing_m: float = 4.0) -> Any:
     """A side^3-drone grid show of ``duration_s`` seconds (see the module docstring)."""
+    doc = grid_show_dict(side, duration_s, spacing_m)
+    return load_show_dict(doc, path=f"<bench {doc['drones']}>")
+
+
+def grid_show_dict(side: int, duration_s: float, spacing_m: float = 4.0) -> dict[str, Any]:
+    """The show file's document of :func:`grid_show`."""
     ax = (np.arange(side) - (side - 1) / 2) * spacing_m
     x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
     base = np.stack([x.ravel(), y.ravel(), z.ravel() + side * spacing_m / 2 + 20.0], axis=1)
@@ -62,36 +68,36 @@ def grid_show(side: int, duration_s: float, spacing_m: float = 4.0) -> Any:
     gy = (np.arange(n) // cols - (cols - 1) / 2) * spacing_m
     slots = np.stack([gx, gy, np.zeros(n)], axis=1)  # a ground grid of start slots
     phase = (base[:, 0] - base[:, 0].min()) / (np.ptp(base[:, 0]) + 1e-9) * 360.0
-    return load_show_dict(
-        {
-            "version": 1,
-            "name": f"bench grid {n}",
-            "drones": n,
-            "initial": slots.round(4).tolist(),
-            "graph": {"kind": "knn", "k": 6},
-            "formations": keys,
-            "motions": [
-                {
-                    "kind": "sinusoid",
-                    "amplitude_m": [0, 0, 1.0],
-                    "period_s": 12,
-                    "phase_deg": phase.round(3).tolist(),
-                    "t_start_s": 30.0,
-                    "t_end_s": duration_s - 30.0,
-                    "ramp_s": 10.0,
-                }
-            ],
-            "duration_s": duration_s,
-            "altitude_m": 0.0,
-            "safety": {"battery_flight_time_s": 2000},
-        },
-        path=f"<bench {n}>",
-    )
+    return {
+        "version": 1,
+        "name": f"bench grid {n}",
+        "drones": n,
+        "initial": slots.round(4).tolist(),
+        "graph": {"kind": "knn", "k": 6},
+        "formations": keys,
+        "motions": [
+            {
+                "kind": "sinusoid",
+                "amplitude_m": [0, 0, 1.0],
+                "period_s": 12,
+                "phase_deg": phase.round(3).tolist(),
+                "t_start_s": 30.0,
+                "t_end_s": duration_s - 30.0,
+                "ramp_s": 10.0,
+            }
+        ],
+        "duration_s": duration_s,
+        "altitude_m": 0.0,
+        "safety": {"battery_flight_time_s": 2000},
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="100 drones, 2 minutes (smoke run)")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs per path (best kept)")
+    ap.add_argument("--whole", action="store_true",
+                    help="also time each stage of `showctl preflight` on the show's file")
     args = ap.parse_args()
     side, dur = (5, 120.0) if args.quick else (10, 600.0)
     out: dict[str, Any] = {}
@@ -102,18 +108,24 @@ def main() -> None:
     cpus: dict[str, float] = {}
     for kernel in ("numpy", "numba"):  # the baseline in the same run
         os.environ[KERNEL_ENV] = kernel
-        w, c = time.perf_counter(), time.thread_time()
-        rep = static_checks(show)
-        walls[kernel], cpus[kernel] = time.perf_counter() - w, time.thread_time() - c
+        for _ in range(args.repeat):  # the best of the repeats (a shared machine)
+            w, c = time.perf_counter(), time.thread_time()
+            rep = static_checks(show)
+            w, c = time.perf_counter() - w, time.thread_time() - c
+            walls[kernel] = min(walls.get(kernel, math.inf), w)
+            cpus[kernel] = min(cpus.get(kernel, math.inf), c)
     wall = walls["numba"]
+    out["machine"] = {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)}
     out["static"] = {
         "drones": show.n,
         "duration_s": dur,
+        "repeats": args.repeat,
         "wall_s": round(wall, 3),
         "cpu_s": round(cpus["numba"], 3),
         "numpy_wall_s": round(walls["numpy"], 3),
         "numpy_cpu_s": round(cpus["numpy"], 3),
         "speedup_wall": round(walls["numpy"] / wall, 2),
+        "speedup_cpu": round(cpus["numpy"] / cpus["numba"], 2),
         "target_s": 1.0,
         "meets_target": wall < 1.0,
         "passed": rep.passed,
@@ -141,7 +153,44 @@ def main() -> None:
         "runs": mem,
         "growth_exponent": round(float(np.polyfit(ns, ps, 1)[0]), 3),
     }
+    if args.whole:
+        out["whole_run"] = whole_run(grid_show_dict(side, dur))
     print(dumps_json(out))
+
+
+def whole_run(doc: dict[str, Any]) -> dict[str, Any]:
+    """Wall and CPU time of each stage of ``showctl preflight FILE`` (what the command does, in
+    order, in this process): loading the file, the plan checks, the reference checks, the
+    simulated closed loop, the table. The compiled kernels are already loaded."""
+    import tempfile
+    from pathlib import Path
+
+    import yaml
+
+    from showctl.preflight import closed_loop_checks, plan_checks
+    from showctl.preflight.report import format_report
+    from showctl.show import load_show
+
+    stages: dict[str, dict[str, float]] = {}
+
+    def timed(name: str, fn: Any) -> Any:
+        w, c = time.perf_counter(), time.process_time()
+        res = fn()
+        stages[name] = {"wall_s": round(time.perf_counter() - w, 3),
+                        "cpu_s": round(time.process_time() - c, 3)}
+        return res
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.yaml"
+        path.write_text(yaml.safe_dump(doc, default_flow_style=None))
+        show = timed("load_show", lambda: load_show(path))
+        rep = timed("plan_checks", lambda: plan_checks(show))
+        rep.extend(timed("reference_checks", lambda: reference_checks(show)))
+        rep.extend(timed("closed_loop_checks", lambda: closed_loop_checks(show)))
+        timed("format_report", lambda: format_report(rep, show))
+    total = sum(v["wall_s"] for v in stages.values())
+    return {"stages": stages, "wall_s": round(total, 3), "findings": len(rep.findings),
+            "failed": rep.failed_checks()}
 
 
 if __name__ == "__main__":
