@@ -539,7 +539,8 @@ class Flight:
                 limits = read_fleet_limits(params, self.keys)
                 response = measured_response(params, self.keys, self.dt, self.show)
         gate = gate_checks(
-            self.show, limits=limits, response=response, ignore=self.cfg.ignore_checks
+            self.show, limits=limits, response=response, ignore=self.cfg.ignore_checks,
+            setpoint=self.cfg.setpoint,  # full-state: the model takes the lag out of the loop
         )
         self.flown_show = gate.show
         av = self.show.controller.avoidance
