@@ -215,14 +215,16 @@ class LinkLossReport:
 
     @property
     def safe(self) -> bool:
-        """The configured policy keeps every pair at least ``safety.min_distance_m`` (and
-        rho_min) apart."""
-        return self.verdict == "ok"
+        """The configured policy keeps every pair at least rho_min apart: a loss of the ground
+        station is a contingency, judged by collision, not by the show's planning margin
+        ``safety.min_distance_m`` (the verdict says when it comes below that)."""
+        return self.verdict != "collision"
 
     @property
     def any_safe(self) -> bool:
         """Some policy the firmware offers keeps every pair that far apart."""
-        return any(self.thresholds.classify(v) == "ok" for v in self.alternatives.values())
+        return any(self.thresholds.classify(v) != "collision"
+                   for v in self.alternatives.values())
 
     def message(self) -> str:
         """One sentence for the operator."""
@@ -233,10 +235,11 @@ class LinkLossReport:
             f"link_loss {self.action}) brings drones {f.drones[0]} and {f.drones[1]} to "
             f"{f.min_distance_m:.3g} m at t = {f.at_t_s:.1f} s"
         )
+        if self.verdict == "below_min_distance":
+            return f"{head} (below {th.min_distance_label()}, above rho_min)"
         if self.safe:
             return head
-        broke = th.rho_min_label() if self.verdict == "collision" else th.min_distance_label()
-        head = f"{head}, below {broke}"
+        head = f"{head}, below {th.rho_min_label()}"
         if self.any_safe:
             best = max(self.alternatives, key=lambda k: self.alternatives[k])
             return (f"{head}; safety.link_loss.action: {best} keeps "
@@ -245,14 +248,12 @@ class LinkLossReport:
             f"{k} {v:.3g} m" for k, v in sorted(self.alternatives.items())))
 
     def finding(self) -> Finding | None:
-        """A ``link_loss`` finding when the configured policy ends below a threshold."""
+        """A ``link_loss`` finding when the configured policy ends below rho_min."""
         if self.safe:
             return None
         f = self.forecast
-        th = self.thresholds
-        limit = th.rho_min_m if self.verdict == "collision" else th.min_distance_m
-        return Finding(LINK_LOSS_CHECK, f.drones, f.loss_t_s, f.min_distance_m, limit,
-                       self.message(), "m")
+        return Finding(LINK_LOSS_CHECK, f.drones, f.loss_t_s, f.min_distance_m,
+                       self.thresholds.rho_min_m, self.message(), "m")
 
     def figures(self) -> dict[str, object]:
         """JSON-friendly figures (SI units in the names)."""
@@ -277,7 +278,7 @@ def link_loss_report(
     every_s: float = 1.0,
     flight: SimulatedFlight | None = None,
 ) -> LinkLossReport:
-    """Forecast the show's link-loss policy for ``autopilot``; when it breaks a threshold,
+    """Forecast the show's link-loss policy for ``autopilot``; when it ends below rho_min,
     every other policy too (to say which one would do, or that none does)."""
     from dataclasses import replace
 
@@ -290,7 +291,7 @@ def link_loss_report(
     configured = link_loss_forecast(show, autopilot=autopilot, policy=policy, every_s=every_s,
                                     flight=fl)
     alternatives: dict[str, float] = {policy.action: configured.min_distance_m}
-    if th.classify(configured.min_distance_m) != "ok":
+    if th.classify(configured.min_distance_m) == "collision":
         for action in POLICIES:
             if action not in alternatives:
                 fc = link_loss_forecast(show, autopilot=autopilot, every_s=every_s, flight=fl,
@@ -307,7 +308,7 @@ def link_loss_checks(
     every_s: float = 1.0,
 ) -> tuple[PreflightReport, dict[str, LinkLossReport]]:
     """The ``link_loss`` check: the forecast for every firmware in ``autopilots`` (one finding
-    each that breaks a threshold); figures ``link_loss`` (the worst firmware's, with
+    each that ends below rho_min); figures ``link_loss`` (the worst firmware's, with
     ``per_autopilot``)."""
     from showctl.flight.failsafe import simulated_flight
 
