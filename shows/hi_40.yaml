@@ -8,21 +8,30 @@ graph: {kind: knn, k: 6}
 controller:
   gains: auto
   anchoring: {enabled: true, k_p: 1.0}
-limits: {max_speed_m_s: 8, max_accel_m_s2: 4}
+# limits: what the vehicles can do. Both autopilots descend at 1.5 m/s by default (PX4
+# MPC_Z_VEL_MAX_DN, ArduCopter WPNAV_SPEED_DN), below safety.max_vertical_speed_m_s (2 m/s): t: auto
+# plans within it, so the vehicles are never asked for more than they fly.
+limits: {max_speed_m_s: 8, max_vertical_speed_m_s: 1.5, max_accel_m_s2: 4}
 altitude_m: 5
 formations:
   # the ground slots: the first formation at z = 0 is where the drones stand
   - {t: 0, shape: {kind: grid, spacing_m: 5, columns: 8}, hold_s: 2}
+  # pass_margin_m: room for the flown vehicles' tracking error where drones pass mid-move, the
+  # largest measured in full-state flight on the emulator (ArduCopter 0.43-0.44 m, PX4 0.31-0.34 m;
+  # docs/flying.md); the formations are spaced for it too (circle 5.0 m, text 3.95 m apart).
   - t: auto
     assign: auto
-    shape: {kind: circle, radius_m: 24, plane: xz, center: [0, 0, 25]}
+    pass_margin_m: 0.45
+    shape: {kind: circle, radius_m: 32, plane: xz, center: [0, 0, 33]}
     hold_s: 5
   - t: auto
     assign: auto
-    shape: {kind: text, text: "HI!", weight: bold, height_m: 20, plane: xz, center: [0, 0, 25]}
+    pass_margin_m: 0.45
+    shape: {kind: text, text: "HI!", weight: bold, height_m: 26, plane: xz, center: [0, 0, 33]}
     hold_s: 8
   - t: auto
     assign: auto
+    pass_margin_m: 0.45
     shape: {kind: grid, spacing_m: 5, columns: 8}
     hold_s: 2
 lights:
