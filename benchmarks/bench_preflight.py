@@ -149,6 +149,7 @@ def main() -> None:
     ns = np.log([m["drones"] for m in mem])
     ps = np.log([m["peak_mib"] for m in mem])
     out["memory"] = {
+        "path": "compiled (numba)",
         "duration_s": 120.0,
         "runs": mem,
         "growth_exponent": round(float(np.polyfit(ns, ps, 1)[0]), 3),

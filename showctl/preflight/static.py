@@ -31,12 +31,27 @@ proves there is none. A tolerance ``TOL`` (1e-3 in the check's unit: 1 mm, 1 mm/
 keeps a show designed exactly at a limit from refining for ever; an interval still unresolved at
 the deepest level is reported as a violation ("not proven").
 
-Pairs are found with a KD-tree per sample (:func:`showctl.geometry.close_pairs` with radius
-``R + V dt`` where ``V`` bounds every drone's speed on the adjacent intervals: a pair farther
-apart than that at both ends of an interval cannot come within ``R`` inside it), so the cost is
-about N log N per sample; memory is O(N x CHUNK) for a chunk of samples at a time. No N x N array
-is built. The polygon, chord and closing-speed geometry is :mod:`showctl.geometry`'s; the limits
-are :func:`showctl.show.limits.effective_limits`.
+A pair interval that the chord bound leaves open is also tried with the speed bound
+``(d_a + d_b) / 2 - (v_i + v_j) dt / 2`` (``v`` bounds each drone's speed on the interval); only
+an interval that neither proves safe is refined. So a pair farther apart than ``R + V dt`` at
+both ends (``V`` bounding every drone's speed) has nothing to report, and the findings do not
+depend on which nearby pairs a search returns: ``reference_checks(show, exhaustive=True)``
+examines every pair on every interval, and the tests hold the two other paths to it.
+
+Paths
+-----
+* numpy: a KD-tree per sample (:func:`showctl.geometry.close_pairs` with radius ``R + V dt``),
+  about N log N per sample;
+* compiled (``SHOWCTL_KERNEL=numba``, :mod:`showctl.preflight._fast`): the reference sampled in
+  blocks, the bounds and per-drone checks in loops, and a Verlet list of pairs (pairs within
+  ``R + V dt + skin`` of a build sample, kept while no drone has moved more than half the skin)
+  walked once per run of intervals.
+
+Memory is O(N x CHUNK) for a chunk of samples at a time; no N x N array is built (except by the
+exhaustive reference). Worst cases within ``TIE`` (relative) of each other are reported at the
+earliest time, then for the lowest drone or pair, so every path names the same ones. The polygon,
+chord and closing-speed geometry is :mod:`showctl.geometry`'s; the limits are
+:func:`showctl.show.limits.effective_limits`.
 """
 
 from __future__ import annotations
@@ -59,7 +74,7 @@ from showctl.geometry import (
     signed_distance_to_polygon,
 )
 from showctl.kernel import use_numba
-from showctl.kernel.pairs import close_pairs_fast
+from showctl.kernel.pairs import cell_pairs
 from showctl.preflight import _fast
 from showctl.preflight.bounds import check_supported, deriv_bound, eval_items, jump_times
 from showctl.preflight.report import CheckId, Finding, PreflightReport
@@ -688,6 +703,16 @@ def _split(best: tuple[float, int, int], t: float) -> tuple[float, float, int, i
     return best[0], t, best[1], best[2]
 
 
+def _verlet_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs ``pi < pj`` within ``radius_m``, in any order: the compiled cell grid, else (a
+    sparse domain) the KD-tree."""
+    pi, pj, ok = cell_pairs(np.ascontiguousarray(pos), float(radius_m))
+    if not ok:
+        pr = close_pairs(pos, radius_m)
+        pi, pj = np.ascontiguousarray(pr[:, 0]), np.ascontiguousarray(pr[:, 1])
+    return pi, pj
+
+
 class _Compiled:
     """The compiled path's state: the reference's arrays, and the Verlet list of pairs (built
     at positions ``p0`` with radius ``rv``) carried from chunk to chunk."""
@@ -767,9 +792,7 @@ class _Compiled:
                 step = float(np.sqrt(np.max(np.sum((h[k + 1] - h[k]) ** 2, axis=1))))
                 self.rv = max(float(radius[k]), float(radius[k + 1]) + 2.0 * step) + skin
                 self.p0 = h[k].copy()
-                pr = close_pairs_fast(h[k], self.rv)
-                self.pi = np.ascontiguousarray(pr[:, 0])
-                self.pj = np.ascontiguousarray(pr[:, 1])
+                self.pi, self.pj = _verlet_pairs(h[k], self.rv)
                 s = _fast.valid_until(h, self.p0, radius, self.rv, k)
                 if s < k + 2:  # rounding at the margin: widen and rebuild
                     self.p0 = None
