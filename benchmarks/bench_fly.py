@@ -3,7 +3,7 @@
 The emulator (``python -m sitl``) runs as a separate process pinned to another core; fly runs in
 this process pinned to one core, against it over loopback UDP, exactly as it flies real vehicles
 (discovery, telemetry requests, offsets, arming, takeoff, the show clock, landing). For each N the
-show is a grid of N drones (4 m spacing) that expands by 20 % and holds, 10 s of show clock.
+show is a grid of N drones (4 m spacing) that expands by 10 % and holds, 10 s of show clock.
 
 Prints one JSON object: per N the loop period p50/p99/max during the show, messages received and
 lost, and ``max_vehicles_p99_under_60ms`` for the pymavlink backend (and the MAVSDK backend's
@@ -31,9 +31,19 @@ from typing import Any
 
 import numpy as np
 
+SHOW_STREAMS = {
+    "LOCAL_POSITION_NED": 20.0, "GLOBAL_POSITION_INT": 2.0, "GPS_RAW_INT": 1.0,
+    "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 2.0, "HOME_POSITION": 0.5, "HEARTBEAT": 1.0,
+    "BATTERY_STATUS": 0.0, "ATTITUDE": 0.0, "ATTITUDE_QUATERNION": 0.0, "GPS_GLOBAL_ORIGIN": 0.0,
+    "ALTITUDE": 0.0, "VFR_HUD": 0.0, "TIMESYNC": 0.0, "SYSTEM_TIME": 0.0,
+}
+"""``--streams show``: the vehicles boot streaming what fly asks for at 20 Hz (as a show fleet's
+autopilots are configured), not stock PX4's ~280 messages/s each (280 000/s at 1000 vehicles)."""
+
 
 def grid_show_yaml(n: int, spacing_m: float = 4.0, duration_s: float = 10.0) -> str:
-    """A show of ``n`` drones on a grid that expands by 20 % over 6 s and holds."""
+    """A show of ``n`` drones on a grid that expands by 10 % over 6 s and holds (20 % takes
+    the outer drones of a 1000-drone grid over the 5 m/s limit in the preflight's simulation)."""
     cols = math.ceil(math.sqrt(n))
     k = np.arange(n)
     xy = np.stack([(k % cols) * spacing_m, (k // cols) * spacing_m], axis=1)
@@ -61,7 +71,7 @@ formations:
 {rows(1.0)}
   - t: 7
     offsets:
-{rows(1.2)}
+{rows(1.1)}
 duration_s: {duration_s}
 safety:
   min_distance_m: 1.5
@@ -85,6 +95,7 @@ def run_one(
     backend: str = "pymavlink",
     profile: str | None = None,
     batching: bool = True,
+    streams: str = "stock",
 ) -> dict[str, Any]:
     """Fly one N-drone show against a separate emulator process; return the figures."""
     from showctl.flight.sequence import Flight, FlyConfig
@@ -121,6 +132,8 @@ def run_one(
         "--quiet",
         *emu_args,
     ]
+    if streams == "show":  # the vehicles come up sending what fly asks for, nothing more
+        cmd += [f"--stream={name}={hz}" for name, hz in SHOW_STREAMS.items()]
     # our sockets first: the emulator's ephemeral ports could land in the chosen free block
     fleet: Any
     if backend == "mavsdk":
@@ -156,13 +169,12 @@ def run_one(
         t0 = time.monotonic()
         cpu0 = time.process_time()
         flight = Flight(show, fleet, cfg)
-        show_cpu = _instrument_show_ticks(flight)
         prof = None
         if profile:
             import cProfile
 
             prof = cProfile.Profile(time.process_time)
-            prof.enable()
+        show_cpu = _instrument_show_ticks(flight, prof)
         try:
             flight.run()
             outcome = None
@@ -228,8 +240,9 @@ class _ShowCpu:
         }
 
 
-def _instrument_show_ticks(flight: Any) -> _ShowCpu:
-    """Wrap ``flight._show_tick`` to time each show tick in process CPU time."""
+def _instrument_show_ticks(flight: Any, prof: Any = None) -> _ShowCpu:
+    """Wrap ``flight._show_tick`` to time each show tick in process CPU time (and profile the
+    show ticks only with ``prof``, a ``cProfile.Profile``)."""
     rec = _ShowCpu()
     inner = flight._show_tick
 
@@ -237,13 +250,82 @@ def _instrument_show_ticks(flight: Any) -> _ShowCpu:
         c0 = time.process_time()
         if rec.first is None:
             rec.first = (time.monotonic(), c0)
-        inner(now)
+        if prof is not None:
+            prof.enable()
+            inner(now)
+            prof.disable()
+        else:
+            inner(now)
         c1 = time.process_time()
         rec.tick_cpu_s.append(c1 - c0)
         rec.last = (time.monotonic(), c1)
 
     flight._show_tick = timed
     return rec
+
+
+def link_driven(n: int, ticks: int, batching: bool, flavor: str = "px4") -> dict[str, Any]:
+    """fly's link layer at ``n`` vehicles, stepped: per 50 ms tick the emulator (in this thread,
+    not counted) runs its 5 physics steps and telemetry, then fly's side (counted, thread CPU):
+    :meth:`Fleet.poll` reads and decodes everything that arrived, ``show_states`` and one
+    full-state setpoint per vehicle (:meth:`Fleet.send_full_state`, which the emulator reads in
+    the next tick). ``batching`` False: the per-object path (pymavlink objects per message)."""
+    from showctl.link.fleet import open_fleet
+    from sitl import Emulator, EmulatorConfig, free_udp_ports, loop
+
+    networks = max(1, math.ceil(n / 250))
+    port = free_udp_ports(networks)[0]
+    fleet = open_fleet(udp=[f"127.0.0.1:{port + k}" for k in range(networks)], flavor="auto")
+    for net in fleet.networks:
+        net.batching = batching
+    emu = Emulator(EmulatorConfig(
+        n_vehicles=n, flavor=flavor, shared_port=port, networks=networks,
+        stream_hz=dict(SHOW_STREAMS), truth_hz=0.0, gps_fix_delay_s=0.5, ekf_ready_delay_s=0.5,
+    ))  # fmt: skip
+    emu._open_links()
+    dt = emu.dt_s
+
+    def emulator_tick() -> None:
+        for link in emu.links:
+            emu._on_readable(link, link.sock)
+        with emu.lock:
+            for _ in range(5):
+                loop.physics_step(emu, dt)
+                emu.telemetry.run(emu, emu.t)
+        for link in emu.links:
+            link.flush()
+
+    for _ in range(60):  # 3 s: boot, every vehicle heard
+        emulator_tick()
+        fleet.poll(0.0)
+    keys = fleet.keys()
+    cpu: list[float] = []
+    received0 = fleet.messages_received()
+    z = np.zeros((len(keys), 3))
+    pos = np.tile([0.0, 0.0, -5.0], (len(keys), 1))
+    for _ in range(ticks):
+        emulator_tick()
+        c0 = time.thread_time()
+        fleet.poll(0.0)
+        fleet.show_states(keys, 0.0)
+        fleet.send_full_state(keys, pos, z, z)
+        cpu.append(time.thread_time() - c0)
+    received = fleet.messages_received() - received0
+    for link in emu.links:
+        link.close()
+    fleet.close()
+    a = np.array(cpu)
+    return {
+        "batching": batching,
+        "vehicles": n,
+        "heard": len(keys),
+        "ticks": ticks,
+        "received_per_tick": round(received / ticks, 1),
+        "sent_per_tick": len(keys),
+        "link_cpu_per_tick_p50_ms": round(float(np.percentile(a, 50)) * 1e3, 3),
+        "link_cpu_per_tick_p99_ms": round(float(np.percentile(a, 99)) * 1e3, 3),
+        "link_cpu_fraction_at_20_hz": round(float(a.mean()) * 20.0, 4),
+    }
 
 
 def _best(results: list[dict[str, Any]], limit_ms: float) -> int:
@@ -267,17 +349,37 @@ def main() -> None:
     ap.add_argument("--verbose", action="store_true", help="print fly's progress to stderr")
     ap.add_argument("--profile", default=None, help="write fly's cProfile stats to PROFILE.N")
     ap.add_argument(
+        "--streams", default="stock", choices=["stock", "show"],
+        help="what the vehicles stream unasked: stock PX4/ArduCopter, or only fly's set (show)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--baseline", action="store_true",
+        help="also fly each size with the fleet's per-object path (Network.batching off)",
+    )  # fmt: skip
+    ap.add_argument(
         "--mavsdk-sizes",
         default="",
         help="also fly these sizes with --backend mavsdk (PX4), e.g. 50,100",
     )
+    ap.add_argument(
+        "--link-sizes", default="",
+        help="also measure fly's link layer stepped (poll, states, setpoints) at these sizes",
+    )  # fmt: skip
     args = ap.parse_args()
+    link_runs = []
+    for n in (int(x) for x in args.link_sizes.split(",") if x):
+        link_runs.append({
+            "batched": link_driven(n, 200, True),
+            "baseline_per_object": link_driven(n, 200, False),
+        })  # fmt: skip
+        print(json.dumps(link_runs[-1]), file=sys.stderr)
     cores = sorted(os.sched_getaffinity(0))
     fly_core = cores[0]
     emu_core = cores[1] if len(cores) > 1 else None
     os.sched_setaffinity(0, {fly_core})
     results = []
-    for n in (int(x) for x in args.sizes.split(",")):
+    baseline_results: list[dict[str, Any]] = []
+    for n in (int(x) for x in args.sizes.split(",") if x):
         r = run_one(
             n,
             flavor=args.flavor,
@@ -286,9 +388,23 @@ def main() -> None:
             emu_core=emu_core,
             verbose=args.verbose,
             profile=args.profile,
+            streams=args.streams,
         )
         results.append(r)
         print(json.dumps(r), file=sys.stderr)
+        if args.baseline:
+            b = run_one(
+                n,
+                flavor=args.flavor,
+                rate_hz=args.rate,
+                fly_core=fly_core,
+                emu_core=emu_core,
+                verbose=args.verbose,
+                streams=args.streams,
+                batching=False,
+            )
+            baseline_results.append(b)
+            print(json.dumps({"baseline": True, **b}), file=sys.stderr)
     mv_results = []
     for n in (int(x) for x in args.mavsdk_sizes.split(",") if x):
         r = run_one(
@@ -321,8 +437,16 @@ def main() -> None:
         "end period also carries scheduling jitter from the machine and the emulator process",
         "max_vehicles_work_p99_under_60ms": max(work_ok) if work_ok else 0,
         "mavsdk_max_vehicles_p99_under_60ms": _best(mv_results, args.p99_limit_ms),
+        "streams": args.streams,
+        "load_average_1min": round(os.getloadavg()[0], 2),
+        "baseline_per_object_max_vehicles_p99_under_60ms": _best(
+            baseline_results, args.p99_limit_ms
+        ),
+        "baseline_previous_maximum": {"vehicles_p99_under_60ms": 150, "source": "session 2"},
+        "link_driven": link_runs,
         "mavsdk_runs": mv_results,
         "runs": results,
+        "baseline_runs": baseline_results,
     }
     print(json.dumps(out, indent=2))
 

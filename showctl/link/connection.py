@@ -82,6 +82,38 @@ _LPN_PAD = bytes(_LPN.size)
 _CRC = struct.Struct("<H")
 
 
+class StructMessage:
+    """A message decoded with ``struct`` from its wire layout: the fields as attributes (as
+    pymavlink's object has them) and ``get_type()``; for messages without arrays or text."""
+
+    __slots__ = ("_type", "__dict__")
+
+    def __init__(self, mtype: str, fields: dict[str, Any]) -> None:
+        self._type = mtype
+        self.__dict__.update(fields)
+
+    def get_type(self) -> str:
+        return self._type
+
+
+def _struct_decoders() -> dict[int, tuple[struct.Struct, tuple[str, ...], str]]:
+    """Message id -> (unpacker, field names in wire order, type name) of the telemetry fly reads
+    every second from every vehicle (no array or char fields, so ``struct`` gives pymavlink's
+    values)."""
+    out = {}
+    for cls in (
+        mav.MAVLink_heartbeat_message, mav.MAVLink_global_position_int_message,
+        mav.MAVLink_sys_status_message, mav.MAVLink_extended_sys_state_message,
+        mav.MAVLink_gps_raw_int_message, mav.MAVLink_command_ack_message,
+    ):  # fmt: skip
+        assert not any(cls.array_lengths) and "char" not in cls.fieldtypes
+        out[int(cls.id)] = (cls.unpacker, tuple(cls.ordered_fieldnames), cls.msgname)
+    return out
+
+
+_STRUCT_DECODE = _struct_decoders()
+
+
 class LocalPositionNed(NamedTuple):
     """LOCAL_POSITION_NED decoded with ``struct`` (the fields fly reads; m, m/s, local NED)."""
 
@@ -769,14 +801,26 @@ class Network:
             if self.decode_ids is not None and msgid not in self.decode_ids:
                 handle(sysid, None, pkt)
                 continue
-            if msgid == _LPN_ID and pkt[0] == _MAGIC_V2 and self.batching:  # the loop's stream
-                end = len(pkt) - (_SIG_LEN if signed else 0) - 2
-                payload = bytes(pkt[10:end])
-                if len(payload) < _LPN.size:
-                    payload += _LPN_PAD[len(payload) :]
-                c.decoded += 1
-                handle(sysid, LocalPositionNed._make(_LPN.unpack(payload)), pkt)
-                continue
+            if pkt[0] == _MAGIC_V2 and self.batching:
+                if msgid == _LPN_ID:  # the loop's stream: a named tuple of the payload
+                    end = len(pkt) - (_SIG_LEN if signed else 0) - 2
+                    payload = bytes(pkt[10:end])
+                    if len(payload) < _LPN.size:
+                        payload += _LPN_PAD[len(payload) :]
+                    c.decoded += 1
+                    handle(sysid, LocalPositionNed._make(_LPN.unpack(payload)), pkt)
+                    continue
+                dec = _STRUCT_DECODE.get(msgid)
+                if dec is not None:
+                    unpacker, names, mtype = dec
+                    end = len(pkt) - (_SIG_LEN if signed else 0) - 2
+                    payload = bytes(pkt[10:end])
+                    if len(payload) < unpacker.size:
+                        payload += bytes(unpacker.size - len(payload))
+                    c.decoded += 1
+                    fields = dict(zip(names, unpacker.unpack(payload), strict=True))
+                    handle(sysid, StructMessage(mtype, fields), pkt)
+                    continue
             try:
                 msg = self._parser.decode(pkt)
             except mav.MAVError:

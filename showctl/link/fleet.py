@@ -50,6 +50,7 @@ from showctl.link.connection import (
     parse_signing_key,
     parse_tcp_spec,
     parse_udp_spec,
+    payload_dtype,
 )
 from showctl.sim.backend import Setpoints
 from showctl.vehicle_status import VehicleStatus
@@ -234,8 +235,15 @@ class Fleet:
         if now - self._last_hb_sent >= 1.0:
             self._last_hb_sent = now
             hb = msgs.gcs_heartbeat()
-            for v in self.vehicles.values():
-                self.send(v.key, hb)
+            rec = np.array([tuple(getattr(hb, f) for f in hb.ordered_fieldnames)],
+                           dtype=payload_dtype(type(hb)))  # fmt: skip
+            by_net: dict[int, list[int]] = {}
+            for net_index, sysid in self.vehicles:
+                by_net.setdefault(net_index, []).append(sysid)
+            for net_index, sysids in by_net.items():  # the same bytes as one send each
+                self.networks[net_index].send_records(
+                    sysids, type(hb), np.repeat(rec, len(sysids))
+                )
         return n
 
     def _note(self, note: LinkNote) -> None:

@@ -133,3 +133,36 @@ def test_local_position_decoded_with_struct_equals_pymavlink():
     finally:
         fleet.close()
         veh.sock.close()
+
+
+@pytest.mark.timeout(20)
+def test_telemetry_decoded_with_struct_has_pymavlink_fields():
+    port = _free_udp_port()
+    net = Network(0, [EndpointSpec("udp", "127.0.0.1", port)])
+    veh = _Vehicles(port, 1)
+    try:
+        msgs_in = [
+            mav.MAVLink_heartbeat_message(2, 12, 217, 0x60000, 4, 3),
+            mav.MAVLink_global_position_int_message(12, 473977419, 85455939, 488123, 5012, -3,
+                                                    4, 0, 35999),
+            mav.MAVLink_sys_status_message(1, 2, 3, 150, 15800, 1500, 87, 0, 0, 0, 0, 0, 0),
+            mav.MAVLink_extended_sys_state_message(0, 2),
+            mav.MAVLink_gps_raw_int_message(1, 3, 1, 2, 3, 70, 110, 12, 0, 10),
+            mav.MAVLink_command_ack_message(400, 1, 0, 0, 255, 190),
+        ]
+        ref = [mav.MAVLink(None).decode(bytearray(veh.send(1, m))) for m in msgs_in]
+        got = []
+        end = time.monotonic() + 3.0
+        while len(got) < len(ref) and time.monotonic() < end:
+            for ep in net.endpoints:
+                net.receive(ep, lambda s, m, raw: got.append(m), time.monotonic())
+            time.sleep(0.01)
+        assert len(got) == len(ref)
+        for g, r in zip(got, ref, strict=True):
+            assert g.get_type() == r.get_type()
+            for name in r.ordered_fieldnames:
+                assert getattr(g, name) == getattr(r, name), (r.get_type(), name)
+        assert type(got[0]).__name__ == "StructMessage"
+    finally:
+        net.close()
+        veh.sock.close()
