@@ -128,6 +128,7 @@ def main() -> None:
         "speedup_cpu": round(cpus["numpy"] / cpus["numba"], 2),
         "target_s": 1.0,
         "meets_target": wall < 1.0,
+        "meets_target_cpu": cpus["numba"] < 1.0,
         "passed": rep.passed,
         "findings": len(rep.findings),
         "failed": rep.failed_checks(),
