@@ -152,9 +152,6 @@ def _pair_pass(pos: np.ndarray, vel: np.ndarray, pi: np.ndarray, pj: np.ndarray,
         rep[r, 0] = 0.0
         rep[r, 1] = 0.0
         rep[r, 2] = 0.0
-        minus[r, 0] = 0.0
-        minus[r, 1] = 0.0
-        minus[r, 2] = 0.0
         count[r] = 0
     dmin2 = math.inf
     thr2 = math.inf
@@ -187,24 +184,25 @@ def _pair_pass(pos: np.ndarray, vel: np.ndarray, pi: np.ndarray, pj: np.ndarray,
             rho = math.sqrt(rho2)
             gap = max(rho, base) - rho_min_law
             s = b / (rho * gap * gap)
-            rep[i, 0] += r0 * s
-            rep[i, 1] += r1 * s
-            rep[i, 2] += r2 * s
-            minus[j, 0] += r0 * s
-            minus[j, 1] += r1 * s
-            minus[j, 2] += r2 * s
+            f0 = r0 * s
+            f1 = r1 * s
+            f2 = r2 * s
+            rep[i, 0] += f0
+            rep[i, 1] += f1
+            rep[i, 2] += f2
+            rep[j, 0] -= f0  # (one array: the reference's plus - minus, summed in pair order)
+            rep[j, 1] -= f1
+            rep[j, 2] -= f2
             count[i] += 1
             count[j] += 1
-    for r in range(n):
-        rep[r, 0] = rep[r, 0] - minus[r, 0]
-        rep[r, 1] = rep[r, 1] - minus[r, 1]
-        rep[r, 2] = rep[r, 2] - minus[r, 2]
-        if avoid_on and delta != 0.0 and k_in > 0:
+    if avoid_on and delta != 0.0 and k_in > 0:
+        for r in range(n):
             w = delta * float(count[r])
             tan[r, 0] = vel[r, 1] * w
             tan[r, 1] = -vel[r, 0] * w
             tan[r, 2] = 0.0
-        else:
+    else:
+        for r in range(n):
             tan[r, 0] = 0.0
             tan[r, 1] = 0.0
             tan[r, 2] = 0.0
@@ -322,34 +320,56 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
     coherence, mean |u|, max |u|, peak avoidance]``), the recording, conditional integration
     and the plant. Returns whether the new state is finite.
 
-    Loops are kept simple (one job each, no data-dependent branch where avoidable) so that
-    LLVM vectorises them; maxima of norms are taken on the squares (``sqrt`` is monotone).
+    Two passes over the drones (the second needs the first's means), each doing everything
+    it can: the memory traffic of more passes costs more than their arithmetic. Maxima of
+    norms are taken on the squares (``sqrt`` is monotone).
     """
     n = pos.shape[0]
     half_dt2 = 0.5 * dt * dt
-    for r in range(n):
-        for ax in range(3):
-            if feedforward:
-                raw[r, ax] = uc[r, ax] + hdd[r, ax] + rep[r, ax] + tan[r, ax]
-            else:
-                raw[r, ax] = uc[r, ax] + rep[r, ax] + tan[r, ax]
-            e[r, ax] = pos[r, ax] - h[r, ax]
     peak2 = 0.0
-    if avoid_on:
-        for r in range(n):
+    any_v = False
+    eb0 = 0.0
+    eb1 = 0.0
+    eb2 = 0.0
+    hb0 = 0.0
+    hb1 = 0.0
+    hb2 = 0.0
+    for r in range(n):  # one pass: command, limits, errors, their sums
+        if feedforward:
+            a0 = uc[r, 0] + hdd[r, 0] + rep[r, 0] + tan[r, 0]
+            a1 = uc[r, 1] + hdd[r, 1] + rep[r, 1] + tan[r, 1]
+            a2 = uc[r, 2] + hdd[r, 2] + rep[r, 2] + tan[r, 2]
+        else:
+            a0 = uc[r, 0] + rep[r, 0] + tan[r, 0]
+            a1 = uc[r, 1] + rep[r, 1] + tan[r, 1]
+            a2 = uc[r, 2] + rep[r, 2] + tan[r, 2]
+        raw[r, 0] = a0
+        raw[r, 1] = a1
+        raw[r, 2] = a2
+        if avoid_on:
             p0 = rep[r, 0] + tan[r, 0]
             p1 = rep[r, 1] + tan[r, 1]
             p2 = rep[r, 2] + tan[r, 2]
             peak2 = max(peak2, p0 * p0 + p1 * p1 + p2 * p2)
-    any_v = False
-    for r in range(n):
-        y0, y1, y2, _ = _sat_row(raw[r, 0], raw[r, 1], raw[r, 2], lim[0], lim[1], lim[2])
+        y0, y1, y2, _ = _sat_row(a0, a1, a2, lim[0], lim[1], lim[2])
         acc[r, 0] = y0
         acc[r, 1] = y1
         acc[r, 2] = y2
         _, _, _, ex = _sat_row(vel[r, 0] + y0 * dt, vel[r, 1] + y1 * dt, vel[r, 2] + y2 * dt,
                                lim[3], lim[4], lim[5])
         any_v = any_v or ex
+        x0 = pos[r, 0] - h[r, 0]
+        x1 = pos[r, 1] - h[r, 1]
+        x2 = pos[r, 2] - h[r, 2]
+        e[r, 0] = x0
+        e[r, 1] = x1
+        e[r, 2] = x2
+        eb0 += x0
+        eb1 += x1
+        eb2 += x2
+        hb0 += h[r, 0]
+        hb1 += h[r, 1]
+        hb2 += h[r, 2]
     if any_v:  # the velocity limit bit: every row through it, as the reference
         for r in range(n):
             t0 = vel[r, 0] + acc[r, 0] * dt
@@ -361,19 +381,6 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
             acc[r, 0] = y0
             acc[r, 1] = y1
             acc[r, 2] = y2
-    eb0 = 0.0
-    eb1 = 0.0
-    eb2 = 0.0
-    hb0 = 0.0
-    hb1 = 0.0
-    hb2 = 0.0
-    for r in range(n):
-        eb0 += e[r, 0]
-        eb1 += e[r, 1]
-        eb2 += e[r, 2]
-        hb0 += h[r, 0]
-        hb1 += h[r, 1]
-        hb2 += h[r, 2]
     eb0 /= n
     eb1 /= n
     eb2 /= n
@@ -386,7 +393,9 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
     hsum = 0.0
     usum = 0.0
     umax2 = 0.0
-    for r in range(n):
+    mv_step = 0.0
+    finite = True
+    for r in range(n):  # one pass: figures, effort, recording, integral, plant
         x0 = e[r, 0] - eb0
         y0 = e[r, 1] - eb1
         z0 = e[r, 2] - eb2
@@ -401,8 +410,7 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
         u2 = acc[r, 0] * acc[r, 0] + acc[r, 1] * acc[r, 1] + acc[r, 2] * acc[r, 2]
         usum += math.sqrt(u2)
         umax2 = max(umax2, u2)
-    if record:
-        for r in range(n):
+        if record:
             for ax in range(3):
                 o_pos[r, ax] = pos[r, ax]
                 o_vel[r, ax] = vel[r, ax]
@@ -410,8 +418,7 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
                 o_h[r, ax] = h[r, ax]
                 if avoid_on:
                     o_av[r, ax] = rep[r, ax] + tan[r, ax]
-    if has_k3:  # conditional integration: rows the limits did not change
-        for r in range(n):
+        if has_k3:  # conditional integration: rows the limits did not change
             grow = True
             for ax in range(3):
                 if abs(acc[r, ax] - raw[r, ax]) > 1e-12 * (1.0 + abs(raw[r, ax])):
@@ -419,9 +426,6 @@ def _finish(dt: float, pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, z: np
             if grow:
                 for ax in range(3):
                     z[r, ax] += (pos[r, ax] - h[r, ax]) * dt
-    mv_step = 0.0
-    finite = True
-    for r in range(n):
         ms = 0.0
         for ax in range(3):
             p = pos[r, ax]
