@@ -106,11 +106,14 @@ def test_ardupilot_over_tcp_with_other_setpoint_kinds(setpoint):
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_grid25_flies_to_completion(flavor):
     run = fly_sitl(DATA / "grid25_short.yaml", flavor=flavor, speedup=3.0)
-    # The fitted PX4 flavour carries PX4 SIH's estimator walk (velocity bias 0.22 m/s, 3 s, as
-    # recorded): with 25 drones the worst pair at the last tick is about 1.1 m with full-state
-    # (2.3 m with the old velocity+accel), so the 0.5 m formation tolerance holds for ArduCopter
-    # only; PX4's bound is the measured figure with margin.
-    _assert_completed(run, DATA / "grid25_short.yaml", 1.5, 1.6 if flavor == "px4" else None)
+    # The show ends 1 s after its last transition, so on PX4 (0.55 s lag) the last tick is still
+    # a transient: with full-state the worst pair there measured 0.31-0.84 m (five runs at
+    # speedup 3 on a loaded machine, loop period p99 140-170 ms; 1.1 m before the trim was gated
+    # to holds and the commanded state integrated over each tick's actual step; 2.3 m with the
+    # old velocity+accel). It is not the estimator walk (the same replay without it: the same
+    # figure). So the 0.5 m formation tolerance holds for ArduCopter (0.17-0.19 m) only; PX4's
+    # bound is the measured figure with margin.
+    _assert_completed(run, DATA / "grid25_short.yaml", 1.5, 1.0 if flavor == "px4" else None)
 
 
 @pytest.mark.timeout(150)
