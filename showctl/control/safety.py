@@ -202,6 +202,14 @@ class BarrierParams:
         vehicle keeps the last command it received, so a brake can be that late)."""
         return (1 + loss_run_ticks(self.response.loss)) * dt_s
 
+    def loss_margin_m(self, dt_s: float) -> float:
+        """Distance added to ``keep_m`` under loss, m: a vehicle whose setpoints stop for the run
+        of lost commands ``T = loss_run_ticks(loss) dt_s`` and whose acceleration then differs
+        from the planned one by at most ``2 a_max`` strays at most ``a_max T^2`` from the
+        prediction; both drones of a pair may (0 without loss)."""
+        t = loss_run_ticks(self.response.loss) * dt_s
+        return 2.0 * self.accel_bound_m_s2 * t * t
+
     @property
     def accel_bound_m_s2(self) -> float:
         """Bound of ``|a|`` of any command (and so of any lagged vehicle), m/s^2."""
@@ -325,6 +333,7 @@ class BarrierFilter:
         self._dt = float(dt_s)
         self._lat = self.params.response.latency_s
         self._hold = self.params.hold_s(self._dt)
+        self._margin = self.params.margin_m + self.params.loss_margin_m(self._dt)
         self._nl, self._f = self.params.response.schedule(self._dt)
         zero = np.zeros((self.n, 3))
         self._sent = deque([zero] * (self._nl + 1), maxlen=self._nl + 1)
@@ -494,7 +503,7 @@ class BarrierFilter:
             traj[2][:, stale] = traj[0][:, stale]
         a_bound = p.accel_bound_m_s2
         chord_err = 2.0 * a_bound * step * step / 8.0  # |a_i - a_j| <= 2 a_max
-        need = p.keep_m + p.margin_m + chord_err + 2.0 * a_bound * tau * tau * math.exp(-7.0)
+        need = p.keep_m + self._margin + chord_err + 2.0 * a_bound * tau * tau * math.exp(-7.0)
         # candidate pairs: the KD-tree on the centres of each drone's bounding box (all its
         # candidate paths) at the radius that can hold two boxes within need
         lo = traj.min(axis=(0, 1))
