@@ -783,7 +783,7 @@ class _Compiled:
         best = np.full(m + 1, np.inf)
         best_ij = np.full((m + 1, 2), -1, np.int64)
         scratch = np.empty((m + 1, 4))
-        skin = VERLET_SKIN * ctx.r_search
+        skin = max(VERLET_SKIN * ctx.r_search, 1e-3)
         k = 0
         while k < m:
             s = (_fast.valid_until(h, self.p0, radius, self.rv, k) if self.p0 is not None

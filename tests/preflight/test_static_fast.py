@@ -227,3 +227,29 @@ def test_compiled_bounds_equal_deriv_bound() -> None:
                                    rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(J.reshape(-1, 3), deriv_bound(ref, 3, ta, tb, di),
                                    rtol=1e-12, atol=1e-12)
+
+
+@needs_numba
+@pytest.mark.timeout(120)
+def test_a_sparse_show_falls_back_to_the_kd_tree_and_agrees() -> None:
+    # drones kilometres apart in 3-D: too many cells for the grid, so the Verlet lists come
+    # from the KD-tree; two of them swap places with a 0.4 m pass between samples
+    from showctl.kernel.pairs import cell_pairs
+
+    a = [[0, 0, 10], [3000, 0, 10], [0, 3000, 900], [3000, 3000, 10], [1500, 1500, 450]]
+    b = [list(p) for p in a]
+    b[0], b[1] = [3000, 0.4, 10], [0, 0, 10]
+    show = load_show_dict({
+        "version": 1, "drones": 5, "altitude_m": 0,
+        "formations": [{"t": 0, "hold_s": 1.1, "offsets": a},
+                       {"t": 400.1, "offsets": b}],
+        "duration_s": 401,
+        "safety": {"min_distance_m": 1.0, "vehicle_radius_m": 0.1, "max_altitude_m": 1000,
+                   "max_horizontal_speed_m_s": 20, "battery_flight_time_s": 2000},
+    })
+    assert not cell_pairs(np.asarray(a, dtype=float), 3.0)[2]
+    ref = _run(show, "exhaustive")
+    found = [f for f in ref.findings if f.check == "min_distance"]
+    assert [f.drones for f in found] == [(1, 2)]
+    assert found[0].value == pytest.approx(0.2, abs=1e-3)
+    _assert_same(ref, _run(show, "numba"), "sparse")
