@@ -236,7 +236,8 @@ def test_a_sparse_show_falls_back_to_the_kd_tree_and_agrees() -> None:
     # from the KD-tree; two of them swap places with a 0.4 m pass between samples
     from showctl.kernel.pairs import cell_pairs
 
-    a = [[0, 0, 10], [3000, 0, 10], [0, 3000, 900], [3000, 3000, 10], [1500, 1500, 450]]
+    a: list[list[float]] = [[0, 0, 10], [3000, 0, 10], [0, 3000, 900], [3000, 3000, 10],
+                            [1500, 1500, 450]]
     b = [list(p) for p in a]
     b[0], b[1] = [3000, 0.4, 10], [0, 0, 10]
     show = load_show_dict({
