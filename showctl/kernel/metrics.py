@@ -1,10 +1,9 @@
-"""The streaming metrics of :class:`showctl.sim.metrics.FlightMonitor` for one frame, compiled.
+"""Pieces of :class:`showctl.sim.metrics.FlightMonitor`'s figures, compiled (the per-frame
+figures themselves are computed inside :mod:`showctl.kernel.loop`'s ticks).
 
-Same definitions and selection rules as the reference (see that module's docstring): the
-chord closest approach (:func:`showctl.geometry.chord_closest_approach`) of the listed pairs
-that can matter, the formation figures (largest deviation from the mean error, tracking error,
-coherence, the exact diameter for small sets) and the control effort. Positions are ``(N, 3)``
-float64, show frame ENU, m.
+Same definitions as the reference: one pair's chord closest approach
+(:func:`showctl.geometry.chord_closest_approach`) and the exact formation diameter
+``max_ij |e_i - e_j|``. Positions are ``(N, 3)`` float64, show frame ENU, m.
 """
 
 from __future__ import annotations
@@ -33,78 +32,6 @@ def chord_min(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) 
 
 
 @njit
-def chord_rows(r0: np.ndarray, r1: np.ndarray, out: np.ndarray) -> None:
-    """:func:`showctl.geometry.chord_closest_approach` of ``(P, 3)`` rows into ``out``."""
-    for p in range(r0.shape[0]):
-        out[p] = chord_min(r0[p, 0], r0[p, 1], r0[p, 2], r1[p, 0], r1[p, 1], r1[p, 2])
-
-
-@njit
-def max_moved2(pos: np.ndarray, ref: np.ndarray) -> float:
-    """Largest squared displacement ``max_i |pos_i - ref_i|^2``, m^2."""
-    mv = 0.0
-    for r in range(pos.shape[0]):
-        x = pos[r, 0] - ref[r, 0]
-        y = pos[r, 1] - ref[r, 1]
-        z = pos[r, 2] - ref[r, 2]
-        q = x * x + y * y + z * z
-        if q > mv:
-            mv = q
-    return mv
-
-
-@njit
-def frame_distances(pi: np.ndarray, pj: np.ndarray, pos: np.ndarray, prev: np.ndarray,
-                    r_prev: np.ndarray, has_rprev: bool, rho_min: float,
-                    r1: np.ndarray, sel: np.ndarray, dist: np.ndarray) -> int:
-    """The within-step distances of the listed pairs that can matter (``_pair_distances``).
-
-    ``prev`` is the previous frame (required); ``r_prev`` its ``q_i - q_j`` when
-    ``has_rprev``. Writes this frame's ``q_i - q_j`` into ``r1``, the selected pair indices
-    into ``sel`` and their chord minima into ``dist``; returns how many were selected.
-    """
-    npairs = pi.shape[0]
-    if npairs == 0:
-        return 0
-    dmin2 = math.inf
-    for p in range(npairs):
-        i = pi[p]
-        j = pj[p]
-        x = pos[i, 0] - pos[j, 0]
-        y = pos[i, 1] - pos[j, 1]
-        z = pos[i, 2] - pos[j, 2]
-        r1[p, 0] = x
-        r1[p, 1] = y
-        r1[p, 2] = z
-        q = x * x + y * y + z * z
-        if q < dmin2:
-            dmin2 = q
-    big_d = 2.0 * math.sqrt(max_moved2(pos, prev))
-    thr = max(math.sqrt(dmin2), rho_min) + big_d
-    thr2 = thr * thr
-    m = 0
-    for p in range(npairs):
-        x = r1[p, 0]
-        y = r1[p, 1]
-        z = r1[p, 2]
-        if x * x + y * y + z * z <= thr2:
-            if has_rprev:
-                a0 = r_prev[p, 0]
-                a1 = r_prev[p, 1]
-                a2 = r_prev[p, 2]
-            else:
-                i = pi[p]
-                j = pj[p]
-                a0 = prev[i, 0] - prev[j, 0]
-                a1 = prev[i, 1] - prev[j, 1]
-                a2 = prev[i, 2] - prev[j, 2]
-            sel[m] = p
-            dist[m] = chord_min(a0, a1, a2, x, y, z)
-            m += 1
-    return m
-
-
-@njit
 def dense_diameter(e: np.ndarray) -> float:
     """``max_ij |e_i - e_j|`` by all pairs (the reference's small-set path), m."""
     best = 0.0
@@ -118,76 +45,6 @@ def dense_diameter(e: np.ndarray) -> float:
             if q > best:
                 best = q
     return math.sqrt(best)
-
-
-@njit
-def frame_figures(pos: np.ndarray, h: np.ndarray, anchored: bool, e: np.ndarray,
-                  out: np.ndarray) -> None:
-    """Formation figures of one frame; ``e = pos - h`` is written into ``e``.
-
-    ``out`` receives ``[rmax, tracking, coherence]``: the largest ``|e_i - ebar|`` (m), the
-    tracking error (``max |e_i|`` anchored, else ``rmax``; m) and the coherence index.
-    """
-    n = pos.shape[0]
-    eb0 = 0.0
-    eb1 = 0.0
-    eb2 = 0.0
-    hb0 = 0.0
-    hb1 = 0.0
-    hb2 = 0.0
-    for r in range(n):
-        e[r, 0] = pos[r, 0] - h[r, 0]
-        e[r, 1] = pos[r, 1] - h[r, 1]
-        e[r, 2] = pos[r, 2] - h[r, 2]
-        eb0 += e[r, 0]
-        eb1 += e[r, 1]
-        eb2 += e[r, 2]
-        hb0 += h[r, 0]
-        hb1 += h[r, 1]
-        hb2 += h[r, 2]
-    eb0 /= n
-    eb1 /= n
-    eb2 /= n
-    hb0 /= n
-    hb1 /= n
-    hb2 /= n
-    dmax = 0.0
-    dsum = 0.0
-    emax = 0.0
-    hsum = 0.0
-    for r in range(n):
-        x = e[r, 0] - eb0
-        y = e[r, 1] - eb1
-        z = e[r, 2] - eb2
-        q = x * x + y * y + z * z
-        dsum += q
-        if q > dmax:
-            dmax = q
-        q = e[r, 0] * e[r, 0] + e[r, 1] * e[r, 1] + e[r, 2] * e[r, 2]
-        if q > emax:
-            emax = q
-        x = h[r, 0] - hb0
-        y = h[r, 1] - hb1
-        z = h[r, 2] - hb2
-        hsum += x * x + y * y + z * z
-    rmax = math.sqrt(dmax)
-    out[0] = rmax
-    out[1] = math.sqrt(emax) if anchored else rmax
-    s = max(math.sqrt(hsum / n), 1.0)
-    out[2] = max(0.0, 1.0 - math.sqrt(dsum / n) / s)
-
-
-@njit
-def row_norm_stats(x: np.ndarray) -> tuple[float, float]:
-    """``(mean, max)`` of the row norms of ``(N, 3)`` ``x``."""
-    tot = 0.0
-    mx = 0.0
-    for r in range(x.shape[0]):
-        v = math.sqrt(x[r, 0] * x[r, 0] + x[r, 1] * x[r, 1] + x[r, 2] * x[r, 2])
-        tot += v
-        if v > mx:
-            mx = v
-    return tot / x.shape[0], mx
 
 
 @njit
