@@ -92,20 +92,24 @@ class FirmwareModel:
         RTL return speed (PX4 MPC_XY_CRUISE 5 m/s; ArduCopter RTL_SPEED 0 -> WPNAV_SPEED
         10 m/s), m/s.
     kp_pos_per_s
-        Position-loop gain: the approach slows as ``kp * distance`` near the target, 1/s.
+        Position-loop gain: the climb slows as ``kp * distance`` near its height, 1/s.
     land_low_m_s
         Final descent below :data:`LAND_ALT_LOW_M`, m/s.
+    accel_m_s2
+        The return leg accelerates and stops at this (PX4 MPC_ACC_HOR_MAX, ArduCopter
+        WPNAV_ACCEL, the emulator's defaults), m/s^2: a trapezoid, straight home.
     """
 
     climb_m_s: float
     cruise_m_s: float
     kp_pos_per_s: float
     land_low_m_s: float
+    accel_m_s2: float = 5.0
 
 
 FIRMWARE: dict[str, FirmwareModel] = {
-    "px4": FirmwareModel(3.0, 5.0, 1.21, LAND_SPEED_LOW_M_S["px4"]),
-    "ardupilot": FirmwareModel(2.5, 10.0, 0.584, LAND_SPEED_LOW_M_S["ardupilot"]),
+    "px4": FirmwareModel(3.0, 5.0, 1.21, LAND_SPEED_LOW_M_S["px4"], 5.0),
+    "ardupilot": FirmwareModel(2.5, 10.0, 0.584, LAND_SPEED_LOW_M_S["ardupilot"], 2.5),
 }
 """The firmware models (position gains as fitted to the recorded traces)."""
 
@@ -367,7 +371,8 @@ def _rtl_paths(
 ) -> tuple[FloatArray, FloatArray]:
     """``(positions (S, B, 3), arrival times (B,))`` of ``B`` vehicles in RTL from rest at
     ``p0``: climb in place to the return height ``alt_z`` (absolute, never below where it is),
-    fly home level, wait ``land_delay_s`` after arriving (None: hover there), land.
+    fly home level (a trapezoid at the cruise speed), wait ``land_delay_s`` after arriving (None:
+    hover there), land.
 
     Steps until every vehicle landed, or ``until_s`` (then hovering ones stay where they are).
     """
@@ -377,6 +382,7 @@ def _rtl_paths(
     target = np.maximum(alt_z, z)
     phase = np.zeros(b, dtype=np.int8)  # 0 climb, 1 return, 2 wait, 3 land, 4 down
     arrived = np.full(b, np.inf)
+    v_leg = np.zeros(b)
     out = []
     t = 0.0
     limit = math.inf if until_s is None else until_s
@@ -391,7 +397,9 @@ def _rtl_paths(
         if moving.any():
             leg = home[:, :2] - xy
             dist = np.hypot(leg[:, 0], leg[:, 1])
-            speed = np.minimum(fw.cruise_m_s, fw.kp_pos_per_s * dist)
+            speed = np.minimum(np.minimum(fw.cruise_m_s, v_leg + fw.accel_m_s2 * dt_s),
+                               np.sqrt(2.0 * fw.accel_m_s2 * dist))
+            v_leg = np.where(moving, speed, 0.0)
             step = np.minimum(speed * dt_s, dist)
             with np.errstate(invalid="ignore", divide="ignore"):
                 unit = np.where(dist[:, None] > 1e-9, leg / dist[:, None], 0.0)

@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import common as mavc
 from sitl import failsafes, modes
 from sitl.flavors.base import MANUAL_FLAGS, Behaviour, Flavor, MaskResult, ModeSpec, Refusal
 from sitl.params import ARDUPILOT_PARAMS, P_INT16, P_REAL32, ParamTable
-from sitl.vehicle import VehicleParams
+from sitl.vehicle import Command, VehicleParams
 
 if TYPE_CHECKING:
     from sitl.emulator import Emulator
@@ -332,6 +332,16 @@ class ArduPilotFlavor(Flavor):
         modes.start_takeoff(emu, i, emu.t, alt)
 
     # ------------------------------------------------------------------ flight
+    def shape_climb(self, emu: Emulator, t: float, cmd: Command, climb: np.ndarray,
+                    takeoff: np.ndarray) -> np.ndarray:
+        """RTL's leg home at RTL_SPEED (0: WPNAV_SPEED), cm/s (sitl.failsafes); then the
+        generic first climb."""
+        p = emu.params
+        speed = p.column("RTL_SPEED", t)
+        speed = np.where(speed > 0, speed, p.column("WPNAV_SPEED", t)) / 100.0
+        failsafes.rtl_return_leg(emu, cmd, speed, float(np.min(emu.vp.max_accel_xy_m_s2)))
+        return super().shape_climb(emu, t, cmd, climb, takeoff)
+
     def takeoff_speed(self, params: ParamTable) -> tuple[float, float]:
         return 1.0, 1.0  # ArduCopter GUIDED takeoff climbs at about 1 m/s (measured)
 

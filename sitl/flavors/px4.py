@@ -335,8 +335,11 @@ class PX4Flavor(Flavor):
     def shape_climb(self, emu: Emulator, t: float, cmd: Command, climb: np.ndarray,
                     takeoff: np.ndarray) -> np.ndarray:
         """PX4 TakeoffHandling: after MPC_SPOOLUP_TIME since arming, the first climb of a landed
-        vehicle ramps its upward speed from 0 over MPC_TKO_RAMP_T (any mode, offboard too)."""
+        vehicle ramps its upward speed from 0 over MPC_TKO_RAMP_T (any mode, offboard too).
+        (Also where Return mode's leg home is flown: at MPC_XY_CRUISE, sitl.failsafes.)"""
         f, p = emu.fleet, emu.params
+        failsafes.rtl_return_leg(emu, cmd, p.column("MPC_XY_CRUISE", t),
+                                 float(np.min(emu.vp.max_accel_xy_m_s2)))
         spool, ramp_t = p.first("MPC_SPOOLUP_TIME"), max(p.first("MPC_TKO_RAMP_T"), 1e-3)
         start = (f.armed & f.ground & climb & ~np.isfinite(f.ramp_t0_s)
                  & (t >= f.armed_t_s + spool))
