@@ -37,7 +37,7 @@ import numpy as np
 from showctl.kernel._jit import njit
 from showctl.kernel.law import consensus_into
 from showctl.kernel.metrics import chord_min, diameter
-from showctl.kernel.pairs import cell_pairs
+from showctl.kernel.pairs import MAX_CELLS_PER_POINT, MAX_KERNEL_CELLS, cell_pairs_within
 from showctl.kernel.reference import _min_jerk
 
 DONE = 0
@@ -458,6 +458,13 @@ _ATTEMPTS = 5
 
 
 @njit
+def _max_cells(n: int) -> float:
+    """The cells a rebuild's grid may have (:data:`showctl.kernel.pairs.MAX_KERNEL_CELLS` more
+    than the KD-tree's callers allow: here the alternative is a tick in Python)."""
+    return float(MAX_CELLS_PER_POINT * n + MAX_KERNEL_CELLS)
+
+
+@njit
 def _list_radius(attempt: int, prev_radius: float, thr: float, fs: np.ndarray, skin: float,
                  rho_min: float, d: float) -> float:
     """The radius of a rebuilt list: the law's ``d`` and the monitor's threshold, each with
@@ -509,7 +516,7 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
             ok_frame = True
             break
         need = _list_radius(attempt + 1, need, thr, fs, skin, rho_min, 0.0)
-        npi, npj, ok = cell_pairs(pos, need)
+        npi, npj, ok = cell_pairs_within(pos, need, _max_cells(n))
         if not ok:
             return -1
         pi = npi
@@ -674,7 +681,7 @@ def run_ticks(
                 break
             need = _list_radius(attempt, need, step_min, fs, skin, rho_min,
                                 av[2] if avoid_on else 0.0)
-            npi, npj, ok = cell_pairs(pos, need)
+            npi, npj, ok = cell_pairs_within(pos, need, _max_cells(n))
             if not ok:
                 return m, STOP_LIST, nh, pi, pj, lpos, rebuilds
             pi = npi

@@ -73,6 +73,19 @@ def cell_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray
     ``MAX_CELLS_PER_POINT`` cells per point) or the radius is not a positive finite number:
     the caller then uses the KD-tree.
     """
+    return cell_pairs_within(pos, radius_m, float(MAX_CELLS_PER_POINT * pos.shape[0] + 64))
+
+
+MAX_KERNEL_CELLS = 1 << 22
+"""Cells (32 MB of counts) a sparse domain may use in :mod:`showctl.kernel.loop`'s rebuilds
+beyond ``MAX_CELLS_PER_POINT`` per point: there the alternative is a Python tick, not a
+KD-tree query."""
+
+
+@njit
+def cell_pairs_within(pos: np.ndarray, radius_m: float, max_cells: float
+                      ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`cell_pairs` with the grid allowed up to ``max_cells`` cells."""
     n = pos.shape[0]
     empty = np.zeros(0, dtype=np.int64)
     if n < 2:
@@ -98,7 +111,7 @@ def cell_pairs(pos: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray
     n0f = math.floor((hi0 - lo0) / radius_m) + 1.0
     n1f = math.floor((hi1 - lo1) / radius_m) + 1.0
     n2f = math.floor((hi2 - lo2) / radius_m) + 1.0
-    if n0f * n1f * n2f > MAX_CELLS_PER_POINT * n + 64:
+    if n0f * n1f * n2f > max_cells:
         return empty, empty.copy(), False
     n0 = int(n0f)
     n1 = int(n1f)

@@ -219,6 +219,15 @@ def test_sparse_domain_hands_ticks_to_the_reference() -> None:
 
 
 @pytest.mark.timeout(300)
+def test_sparse_domain_on_a_large_grid_agrees() -> None:
+    # a close pair in a 150 m cube: some 50,000 cells for 60 drones, over the KD-tree callers'
+    # 64 per drone but within the kernel's allowance, so the rebuilds stay compiled
+    show = load_show_dict(_scatter_raw(60, 5, 150.0, 2.0, 1.0), path="<sparse 150>")
+    a, b = both(show)
+    assert_same(a, b)
+
+
+@pytest.mark.timeout(300)
 def test_many_close_pairs_fill_and_flush_the_hits_buffer() -> None:
     # 64 drones 0.5 m apart (rho_min 1 m): hundreds of colliding pairs a tick, so the
     # kernel's buffer of close pairs fills and is flushed many times (STOP_HITS_FULL)
