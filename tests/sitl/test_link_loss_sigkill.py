@@ -1,7 +1,8 @@
 """``showctl fly`` SIGKILLed mid-show against the emulator: every vehicle carries out the show's
-link-loss policy by itself (the layered return, the default), lands on its own takeoff spot and
-disarms; the ground truth's minimum distance after the kill is preflight's forecast for that
-moment (10 %) and above rho_min. One flight per (show, firmware), shared by the assertions."""
+link-loss policy by itself (showcase_25: the layered return, the default, onto its own takeoff
+spot; paper_triangle: land, where it is), lands and disarms; the ground truth's minimum distance
+after the kill is preflight's forecast for that moment (10 %) and above rho_min. One flight per
+(show, firmware), shared by the assertions."""
 
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 TRIANGLE = ROOT / "shows" / "paper_triangle.yaml"
 SHOWCASE = ROOT / "shows" / "showcase_25.yaml"
 RTL_MODE = {"px4": "AUTO.RTL", "ardupilot": "RTL"}
+LAND_MODE = {"px4": "AUTO.LAND", "ardupilot": "LAND"}
 
 
 @dataclass
@@ -31,6 +33,7 @@ class Killed:
 
     show: Any
     flavor: str
+    action: str
     loss_s: float
     t_s: np.ndarray
     pos_m: np.ndarray  # (S, N, 3) world ENU from the kill on
@@ -53,7 +56,7 @@ def kill_mid_show(path: Path, flavor: str, loss_s: float | None,
     """Fly ``path`` on the emulator, SIGKILL fly ``loss_s`` into the show (None: at the worst
     moment preflight's forecast names), wait until every vehicle is down and disarmed
     (``ignore``: fly's ``--ignore-check``)."""
-    from showctl.flight.failsafe import link_loss_forecast
+    from showctl.flight.failsafe import link_loss_forecast, policy_of
     from showctl.link.sitl_adapter import emulator_config
     from sitl import Emulator, free_udp_ports
 
@@ -110,7 +113,7 @@ def kill_mid_show(path: Path, flavor: str, loss_s: float | None,
         delay = float(emu.params.values[0][delay_key]) * delay_scale
     t = np.asarray(truth["t_s"], float)
     after = t >= kill_t
-    return Killed(show, flavor, kill_t - started[0], t[after],
+    return Killed(show, flavor, policy_of(show).action, kill_t - started[0], t[after],
                   np.asarray(truth["pos_enu_m"], float)[after],
                   set(np.asarray(truth["mode"])[after].ravel().tolist()), down, home, alts,
                   delay, fc)
@@ -118,9 +121,13 @@ def kill_mid_show(path: Path, flavor: str, loss_s: float | None,
 
 def _check_policy_carried_out(k: Killed) -> None:
     assert k.down, "not every vehicle landed and disarmed"
-    assert RTL_MODE[k.flavor] in k.modes, k.modes
     end = k.pos_m[-1]
     assert np.all(end[:, 2] < 0.05)
+    if k.action == "land":  # straight down where each was
+        assert LAND_MODE[k.flavor] in k.modes and RTL_MODE[k.flavor] not in k.modes, k.modes
+        assert np.all(np.linalg.norm(end[:, :2] - k.pos_m[0, :, :2], axis=1) < 2.0)
+        return
+    assert RTL_MODE[k.flavor] in k.modes, k.modes
     # each on its own takeoff spot, after climbing to the return height fly set for it
     assert np.all(np.linalg.norm(end[:, :2] - k.home_m[:, :2], axis=1) < 1.5)
     peak = k.pos_m[:, :, 2].max(axis=0) - k.home_m[:, 2]
@@ -139,8 +146,13 @@ def _check_forecast(k: Killed) -> tuple[float, float]:
 
 
 @pytest.fixture(scope="module", params=["px4", "ardupilot"])
-def triangle(request: Any) -> Killed:
-    return kill_mid_show(TRIANGLE, request.param, 8.0)
+def triangle(request: Any, tmp_path_factory: Any) -> Killed:
+    # the paper's planar show with link_loss land (landing in place keeps its 10 m triangle;
+    # the layered return, tested on showcase_25 below, would bring it to its 5 m homes)
+    path = tmp_path_factory.mktemp("land") / "paper_triangle_land.yaml"
+    path.write_text(TRIANGLE.read_text().replace(
+        "safety:\n", "safety:\n  link_loss: {action: land}\n"))
+    return kill_mid_show(path, request.param, 8.0)
 
 
 @pytest.mark.timeout(300)
