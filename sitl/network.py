@@ -20,6 +20,10 @@ UNSIGNED_OK = frozenset({mavc.MAVLINK_MSG_ID_HEARTBEAT, mavc.MAVLINK_MSG_ID_RADI
 
 _TCP_MAX_BUFFER = 4 * 1024 * 1024
 
+READ_BATCH = 1000
+"""Datagrams a UDP link reads per loop pass: a burst (a parameter sweep of 1000 vehicles) is
+spread over passes, so physics and telemetry are not held up behind it."""
+
 
 def _port_block_free(host: str, start: int, n: int, kind: int) -> bool:
     socks: list[socket.socket] = []
@@ -179,7 +183,7 @@ class UdpLink(Link):
 
     def on_readable(self, sock: socket.socket) -> list[bytes]:
         out = []
-        while True:
+        for _ in range(READ_BATCH):  # the rest waits for the next loop pass (telemetry first)
             try:
                 data, addr = sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
