@@ -203,11 +203,12 @@ class BarrierParams:
         return (1 + loss_run_ticks(self.response.loss)) * dt_s
 
     def loss_margin_m(self, dt_s: float) -> float:
-        """Distance added to ``keep_m`` under loss, m: a vehicle whose setpoints stop for the run
-        of lost commands ``T = loss_run_ticks(loss) dt_s`` and whose acceleration then differs
-        from the planned one by at most ``2 a_max`` strays at most ``a_max T^2`` from the
-        prediction; both drones of a pair may (0 without loss)."""
-        t = loss_run_ticks(self.response.loss) * dt_s
+        """Distance added to ``keep_m`` under loss, m: a vehicle whose setpoints stop for the
+        p99.9 inter-arrival gap ``T = (1 + loss_run_ticks(loss)) dt_s`` and whose acceleration
+        then differs from the planned one by at most ``2 a_max`` strays at most ``a_max T^2``
+        from the prediction; both drones of a pair may (0 without loss)."""
+        m = loss_run_ticks(self.response.loss)
+        t = (1 + m) * dt_s if m > 0 else 0.0
         return 2.0 * self.accel_bound_m_s2 * t * t
 
     @property
