@@ -58,7 +58,9 @@ from showctl.control.safety import SafetyThresholds, safety_thresholds
 from showctl.errors import UsageError
 from showctl.link.fleet import Fleet, Key
 from showctl.link.messages import FULL_STATE
-from showctl.preflight import CHECK_IDS, Finding, closed_loop_checks, static_checks
+from showctl.preflight.checks import static_checks
+from showctl.preflight.closed_loop import closed_loop_checks
+from showctl.preflight.report import CHECK_IDS, Finding
 from showctl.show.model import Show
 from showctl.sim.plant import VehicleResponse
 
