@@ -78,7 +78,12 @@ def fly_then_lose_link(emu: Emulator, g: Gcs, flavor: str) -> tuple[float, np.nd
         stream(g, 0.6)  # > 1 s sim of setpoints before OFFBOARD
         for sysid in range(1, N + 1):
             assert g.ack(sysid, ARM, 1) == 0
-            assert [a.result for a in g.command(sysid, SET_MODE, CUSTOM, 6, 0, acks=2)] == [0, 0]
+            for _ in range(3):  # a loaded machine can gap the stream: PX4 then refuses OFFBOARD
+                got = [a.result for a in g.command(sysid, SET_MODE, CUSTOM, 6, 0, acks=2)]
+                if got == [0, 0]:
+                    break
+                stream(g, 0.6)
+            assert got == [0, 0]
     else:
         for sysid in range(1, N + 1):
             assert g.ack(sysid, SET_MODE, CUSTOM, 4) == 0
