@@ -6,6 +6,7 @@ after the kill is preflight's forecast for that moment (10 %) and above rho_min.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -184,3 +185,33 @@ def test_showcase_sigkill_at_the_worst_moment_every_vehicle_returns(showcase: Ki
 def test_showcase_sigkill_true_minimum_is_the_forecast(showcase: Killed) -> None:
     true_min, _ = _check_forecast(showcase)
     assert true_min > 1.5  # showcase_25's rho_min; landing in place forecasts 1.14 m
+
+
+@pytest.mark.timeout(300)
+def test_fly_refuses_a_policy_the_forecast_brings_below_rho_min(tmp_path: Path) -> None:
+    """showcase_25 with ``link_loss: land``: the sphere lands onto itself (1.14 m < rho_min
+    1.5 m), so fly refuses before arming (check ``link_loss``), nothing armed."""
+    from showctl.link.sitl_adapter import emulator_config
+    from sitl import Emulator, free_udp_ports
+
+    path = tmp_path / "showcase_land.yaml"
+    path.write_text(SHOWCASE.read_text().replace(
+        "safety:\n", "safety:\n  link_loss: {action: land}\n"))
+    show = load_show(path)
+    port = int(free_udp_ports(show.n)[0])
+    out = tmp_path / "fly.json"
+    with Emulator(emulator_config(show, flavor="px4", base_port=port)) as emu:
+        res = subprocess.run(
+            [sys.executable, "-m", "showctl", "fly", str(path), "--udp",
+             f"127.0.0.1:{port}-{port + show.n - 1}", "--yes", "--flavor", "px4",
+             "--ignore-check", "sim_speed", "--json", str(out)],
+            env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
+            timeout=240)
+        ever_armed = bool(np.asarray(emu.truth()["armed"]).any())
+    assert res.returncode == 1, res.stderr[-2000:]
+    assert "refusing to arm: a total loss of the ground station" in res.stderr
+    assert "safety.link_loss.action: rtl keeps" in res.stderr
+    assert not ever_armed
+    report = json.loads(out.read_text())
+    assert report["outcome"] == "refused"
+    assert report["link_loss"]["forecast"]["verdict"] == "collision"
