@@ -200,12 +200,12 @@ def run_preflight(
 def _failsafe_live(show: Any, found: Any, reports: dict[str, Any], **link: Any) -> Any:
     """The ``failsafe`` check: each assigned vehicle's failsafe parameters read back and held
     against the show's policy (the layered return's heights from the forecast)."""
+    from showctl.flight.failsafe import read_failsafe
     from showctl.preflight.live import (
         FAILSAFE_CHECK,
         failsafe_findings,
         failsafe_wanted,
         link_loss_report,
-        read_failsafe,
     )
     from showctl.preflight.report import PreflightReport
 

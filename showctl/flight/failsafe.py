@@ -52,6 +52,8 @@ from showctl.geometry import min_pair_distance
 
 if TYPE_CHECKING:  # the gate imports preflight, which imports this module's forecast
     from showctl.flight.gate import FleetParams
+    from showctl.show.model import Show
+    from showctl.vehicle_status import VehicleStatus
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -710,3 +712,53 @@ def link_loss_forecast(
         keep_m=max(th.min_distance_m, th.rho_min_m),
         ceiling_m=ceiling_of(show),
     )
+
+
+def read_failsafe(
+    show: Show,
+    statuses: Sequence[VehicleStatus],
+    vehicle_of_drone: Sequence[int],
+    wanted_of: Mapping[str, Sequence[Mapping[str, float]]],
+    *,
+    udp: Sequence[str] = (),
+    tcp: Sequence[str] = (),
+    flavor: str = "auto",
+    signing_key: str | None = None,
+    timeout_s: float = 10.0,
+) -> list[tuple[int, FailsafeCheck]]:
+    """Read every assigned vehicle's failsafe parameters (PARAM_REQUEST_READ, never a
+    PARAM_SET) and hold them against ``wanted_of[autopilot][drone]``
+    (:func:`showctl.preflight.live.failsafe_wanted`); ``(1-based drone, check)`` per vehicle
+    read. (Here, not in preflight: it opens the vehicles' links.)"""
+    from showctl.errors import LinkError
+    from showctl.flight.discovery import discover
+    from showctl.flight.gate import FleetParams
+    from showctl.link.fleet import open_fleet
+
+    rows: list[tuple[int, tuple[int, int], str, dict[str, float]]] = []
+    for i, k in enumerate(vehicle_of_drone):
+        if k < 0 or k >= len(statuses):
+            continue
+        st = statuses[int(k)]
+        want = wanted_of.get(st.autopilot)
+        if want is None:
+            continue
+        name = f"drone {i + 1} (sysid {st.sysid})"
+        rows.append((i + 1, (int(st.network), int(st.sysid)), name, dict(want[i])))
+    if not rows:
+        return []
+    fleet = open_fleet(udp=udp, tcp=tcp, signing_key=signing_key, flavor=flavor)
+    try:
+        try:
+            discover(fleet, show, timeout_s=timeout_s, abort_level=lambda: 0)
+        except LinkError:  # the survey already reported who is missing: read who is there
+            pass
+        with FleetParams(fleet) as params:
+            if not params.available:
+                return []
+            params.read({key: list(want) for _, key, _, want in rows})
+            return [(d, FailsafeCheck(name, dict(want),
+                                      {n: params.get(key, n) for n in want}))
+                    for d, key, name, want in rows]
+    finally:
+        fleet.close()
