@@ -75,6 +75,7 @@ formations:
 duration_s: {duration_s}
 safety:
   min_distance_m: 1.5
+  link_loss: {{action: land}}
 """
 
 
@@ -197,9 +198,11 @@ def run_one(
         except subprocess.TimeoutExpired:
             emu.kill()
             emu.wait()
+        emu_err = emu.stderr.read().strip() if emu.stderr else ""
     return {
         "vehicles": n,
         "networks": networks,
+        "emulator_stderr": emu_err[-2000:],
         "outcome": outcome,
         "loop_period_p50_ms": rep.get("loop_period_p50_ms"),
         "loop_period_p99_ms": rep.get("loop_period_p99_ms"),
