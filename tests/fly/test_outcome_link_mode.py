@@ -6,7 +6,8 @@ assertion:
 
 * sysid 1's TCP connection is closed 2 s into the show; fly reconnects at once (the relay keeps
   listening). The vehicle is never lost, yet the flight is ``degraded``: ``link_failed`` names
-  sysid 1 with the count and the time without link.
+  sysid 1 with the count and the time without link. (Its own GCS failsafe may then land it too,
+  reported as ``mode_lost`` to LAND: FS_GCS_TIMEOUT is two of fly's HEARTBEAT periods.)
 * sysid 2 is switched to LOITER 3 s into the show by a second ground station (sysid 250) talking
   through the same link, as an operator on a router would (or an RC switch), then to LAND 5.5 s
   in. fly never fights it (the truth shows no GUIDED again), the others avoid it, and the flight
@@ -273,15 +274,39 @@ def _text(run: dict[str, Any]) -> str:
     return f"{run['error']!r}\n" + "\n".join(e.text() for e in run["events"])
 
 
+STALL_MS = 900.0
+"""A loop period (fleet clock) this long stopped the setpoint stream past the vehicles' own
+setpoint-loss timeout (``safety.link_loss.timeout_s``, 1 s): on a loaded machine a vehicle may
+then truly fail safe, and the outcome must say so."""
+
+
+def _extras(rep: dict[str, Any], expected: set[tuple[str, int]]) -> list[dict[str, Any]]:
+    """Reasons beyond ``expected``, each asserted to be a vehicle's own failsafe reported
+    truthfully: ``mode_lost`` to a landing mode after fly's loop stalled (or, for sysid 1 over
+    the relay, after its link dropped: ArduCopter's FS_GCS_TIMEOUT is 2 s, two of fly's 1 Hz
+    HEARTBEATs, and a reconnect may fall in a HEARTBEAT gap), or ``stale`` in such a stall."""
+    extra = [r for r in rep["reasons"] if (r["kind"], r["sysid"]) not in expected]
+    for r in extra:
+        stalled = rep["loop_period_max_ms"] >= STALL_MS
+        if r["kind"] == "mode_lost":
+            assert any(m in r["detail"] for m in ("LAND", "RTL")), r
+            assert stalled or r["sysid"] == 1, (r, rep["loop_period_max_ms"])
+        else:
+            assert r["kind"] == "stale" and stalled, (r, rep["loop_period_max_ms"])
+    return extra
+
+
 @pytest.mark.timeout(200)
 def test_flight_is_degraded_exit_1_and_names_only_the_two(run):
     assert isinstance(run["error"], SafetyError) and run["error"].exit_code == 1, _text(run)
     rep = run["report"]
     assert rep["outcome"] == "degraded", rep["reasons"]
     kinds = {(r["kind"], r["sysid"]) for r in rep["reasons"]}
-    assert kinds == {("link_failed", 1), ("mode_lost", 2)}, rep["reasons"]
+    assert kinds >= {("link_failed", 1), ("mode_lost", 2)}, rep["reasons"]
+    extra = _extras(rep, {("link_failed", 1), ("mode_lost", 2)})
     rows = {r["sysid"]: r for r in rep["vehicle_outcomes"]}
-    assert rows[3]["outcome"] == "completed" and rows[3]["reasons"] == []
+    if not any(r["sysid"] == 3 for r in extra):
+        assert rows[3]["outcome"] == "completed" and rows[3]["reasons"] == []
     assert "sysid 1" in str(run["error"]) and "sysid 2" in str(run["error"])
 
 
@@ -292,11 +317,12 @@ def test_reconnected_link_is_link_failed_with_count_and_time(run):
     assert run["accepted"][0] == 2  # fly reconnected through the relay
     assert not [e for e in run["events"] if isinstance(e, ev.VehicleLost)], _text(run)
     row = {r["sysid"]: r for r in rep["vehicle_outcomes"]}[1]
-    assert row["outcome"] == "degraded" and row["reasons"] == ["link_failed"]
+    assert row["outcome"] == "degraded" and row["reasons"][0] == "link_failed"
+    assert set(row["reasons"][1:]) <= {"mode_lost", "stale"}, row  # see _extras
     assert row["link_failures"] == 1
     # backoff 0.2 s (wall) at speedup 2: a fraction of a second of sim time without link
     assert 0.0 < row["link_down_s"] < 3.0, row
-    (r,) = [r for r in rep["reasons"] if r["sysid"] == 1]
+    (r,) = [r for r in rep["reasons"] if r["sysid"] == 1 and r["kind"] == "link_failed"]
     assert "link failed once" in r["detail"] and f"{row['link_down_s']:.2f} s" in r["detail"]
     assert rep["links"][0]["link_failures"] == 1
 
@@ -304,7 +330,7 @@ def test_reconnected_link_is_link_failed_with_count_and_time(run):
 @pytest.mark.timeout(200)
 def test_mode_change_is_mode_lost_never_fought(run):
     rep = run["report"]
-    lost = [e for e in run["events"] if isinstance(e, ev.ModeLost)]
+    lost = [e for e in run["events"] if isinstance(e, ev.ModeLost) and e.drone == 2]
     assert [(e.drone, e.vehicle, e.mode) for e in lost] == [(2, "sysid 2", "LOITER")], _text(run)
     assert 3.0 <= lost[0].t_s <= 5.0, lost
     row = {r["sysid"]: r for r in rep["vehicle_outcomes"]}[2]
@@ -327,7 +353,10 @@ def test_everyone_landed_and_kept_clear(run):
     final = run["final"]
     assert not np.any(final["armed"]) and np.all(final["landed"]), final
     assert min_true_distance(run["truth"]) >= 1.0
-    assert run["report"]["metrics_drones"] == [1, 3]
+    expected = {("link_failed", 1), ("mode_lost", 2)}
+    left = {r["sysid"] for r in _extras(run["report"], expected) if r["kind"] == "mode_lost"}
+    finished = [d for d in (1, 3) if d not in left]  # the metrics need two drones
+    assert run["report"].get("metrics_drones") == (finished if len(finished) >= 2 else None)
 
 
 # --- PX4: the vehicle's own failsafe takes it out of OFFBOARD --------------------------------
@@ -352,9 +381,11 @@ def test_px4_battery_failsafe_is_mode_lost_to_auto_land(px4_run):
     assert isinstance(run.error, SafetyError), run.error
     rep = run.report
     assert rep["outcome"] == "degraded", rep["reasons"]
-    assert {(r["kind"], r["sysid"]) for r in rep["reasons"]} == {("mode_lost", 3)}, rep["reasons"]
-    (e,) = run.of(ev.ModeLost)
-    assert (e.drone, e.mode) == (3, "AUTO.LAND") and 3.0 <= e.t_s <= 4.5, e
+    assert ("mode_lost", 3) in {(r["kind"], r["sysid"]) for r in rep["reasons"]}, rep["reasons"]
+    extra = _extras(rep, {("mode_lost", 3)})
+    assert all(r["sysid"] != 3 for r in extra), extra
+    (e,) = [e for e in run.of(ev.ModeLost) if e.drone == 3]
+    assert e.mode == "AUTO.LAND" and 3.0 <= e.t_s <= 4.5, e
     assert rep["vehicles"][2]["phase"] == "mode_lost"
     # fly never took it back into OFFBOARD: it landed where it was and disarmed by itself (PX4
     # then shows the user's intended mode, OFFBOARD, again, disarmed on the ground)
@@ -364,4 +395,6 @@ def test_px4_battery_failsafe_is_mode_lost_to_auto_land(px4_run):
     assert set(mode[i:][armed[i:]].tolist()) == {"AUTO.LAND"}
     assert not np.any(run.final["armed"]) and np.all(run.final["landed"]), run.final
     assert min_true_distance(run.truth) >= 1.0
-    assert rep["metrics_drones"] == [1, 2]
+    left = {r["drone"] for r in extra if r["kind"] == "mode_lost"}
+    finished = [d for d in (1, 2) if d not in left]  # the metrics need two drones
+    assert rep.get("metrics_drones") == (finished if len(finished) >= 2 else None)
