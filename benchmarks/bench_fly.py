@@ -383,31 +383,20 @@ def main() -> None:
     results = []
     baseline_results: list[dict[str, Any]] = []
     for n in (int(x) for x in args.sizes.split(",") if x):
-        r = run_one(
-            n,
-            flavor=args.flavor,
-            rate_hz=args.rate,
-            fly_core=fly_core,
-            emu_core=emu_core,
-            verbose=args.verbose,
-            profile=args.profile,
-            streams=args.streams,
-        )
-        results.append(r)
-        print(json.dumps(r), file=sys.stderr)
-        if args.baseline:
-            b = run_one(
+        for batching in (True, False) if args.baseline else (True,):
+            r = run_one(
                 n,
                 flavor=args.flavor,
                 rate_hz=args.rate,
                 fly_core=fly_core,
                 emu_core=emu_core,
                 verbose=args.verbose,
+                profile=args.profile if batching else None,
                 streams=args.streams,
-                batching=False,
+                batching=batching,
             )
-            baseline_results.append(b)
-            print(json.dumps({"baseline": True, **b}), file=sys.stderr)
+            (results if batching else baseline_results).append(r)
+            print(json.dumps({"baseline": not batching, **r}), file=sys.stderr)
     mv_results = []
     for n in (int(x) for x in args.mavsdk_sizes.split(",") if x):
         r = run_one(
