@@ -380,7 +380,7 @@ def main() -> None:
     fly_core = cores[0]
     emu_core = cores[1] if len(cores) > 1 else None
     os.sched_setaffinity(0, {fly_core})
-    results = []
+    results: list[dict[str, Any]] = []
     baseline_results: list[dict[str, Any]] = []
     for n in (int(x) for x in args.sizes.split(",") if x):
         for batching in (True, False) if args.baseline else (True,):
