@@ -136,6 +136,9 @@ SETTLE_TIMEOUT_S = 10.0
 START_ALLOWANCE_M = 0.6
 """... after which the show starts with those within this (``start_not_settled``, a warning)
 and aborts (holds and lands) if any is farther, m."""
+SETTLE_DWELL_S = 1.0
+"""A vehicle holds its start once it has stayed within the tolerance, slow, this long, s (it
+is still closing in when it first crosses the tolerance: 0.12 m low on PX4 without it)."""
 TAKEOFF_DONE_BELOW_M = 0.5
 """A commanded takeoff is over within this of the start height, m."""
 STATUS_EVERY_S = 0.1
@@ -347,6 +350,8 @@ class Flight:
         """When the vehicles must have settled on their start positions (clock s)."""
         self.settle_relaxed = False
         """The settle time ran out: the show starts with vehicles within START_ALLOWANCE_M."""
+        self.settled_since = np.full(self.n, math.inf)
+        """Since when each vehicle has stayed within the start tolerance, slow (clock s)."""
         self.takeoff_deadline = math.inf
         self.last_progress = -math.inf
         self.hold_level = 0
@@ -669,12 +674,17 @@ class Flight:
         wave_open: BoolArray | None = None,
         stream_s: FloatArray | None = None,
         breach: BoolArray | None = None,
+        now: float | None = None,
     ) -> list[Observation]:
         cfg = self.cfg
         dist = np.linalg.norm(pos - self.start_m, axis=1)
         speed = np.linalg.norm(vel, axis=1)
         tol = START_ALLOWANCE_M if self.settle_relaxed else cfg.start_tolerance_m
-        at_start = ((dist < tol) & (speed < MAX_SETTLE_SPEED_M_S)).tolist()
+        inside = (dist < tol) & (speed < MAX_SETTLE_SPEED_M_S)
+        if now is not None:  # the takeoff: inside for SETTLE_DWELL_S
+            self.settled_since = np.where(inside, np.minimum(self.settled_since, now), math.inf)
+            inside = now - self.settled_since >= SETTLE_DWELL_S
+        at_start = inside.tolist()
         off_start = (dist > 2 * tol).tolist()
         reached = (pos[:, 2] >= self.start_m[:, 2] - TAKEOFF_DONE_BELOW_M).tolist()
         agl = np.nan_to_num(pos[:, 2] - self.ground_z, nan=0.0).tolist()
@@ -832,7 +842,7 @@ class Flight:
         stream_s = np.where(np.isfinite(self.stream_since), now - self.stream_since, 0.0)
         obs = self._observations(
             Stage.TAKEOFF, pos, vel - bias, age, wave_open=self.waves <= self.wave,
-            stream_s=stream_s,
+            stream_s=stream_s, now=now,
         )
         actions = self._step_all(obs, "takeoff")
         if (self.phase == Phase.LOST).all():
