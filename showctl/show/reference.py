@@ -205,6 +205,10 @@ class Lights:
         out: np.ndarray = np.clip(np.rint(cur), 0, 255).astype(np.uint8)
         if self.blink_period_s is not None and self.blink_on_s is not None:
             period = float(self.blink_period_s[k])
-            if period > 0 and math.fmod(t_s - float(kt[k]), period) >= self.blink_on_s[k]:
-                out[:] = 0
+            if period > 0:
+                # the phase in whole periods, floored with a tolerance so that an edge at
+                # k * period (not a binary fraction, e.g. 0.4 s) falls on the side the edges say
+                phase = (t_s - float(kt[k])) / period
+                if (phase - math.floor(phase + 1e-9)) * period >= self.blink_on_s[k] - 1e-9:
+                    out[:] = 0
         return out
