@@ -229,6 +229,12 @@ def simulate(
                                 response=response)
     if kernel is not None:
         ctrl.kernel = kernel_name(kernel)
+    if ctrl.kernel == "numba" and ctrl.safety_filter is not None:
+        # method: barrier: the filter's paths and pair test compiled (the same commands)
+        from showctl.kernel.barrier import CompiledBarrierFilter
+
+        ctrl.safety_filter = CompiledBarrierFilter(ctrl.safety_filter.params,
+                                                   ctrl.safety_filter.n)
     if hasattr(show.reference, "sample"):
         sampler = None
         if ctrl.kernel == "numba" and ctrl.safety_filter is None:

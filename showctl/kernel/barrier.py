@@ -1,0 +1,443 @@
+"""The barrier safety filter of :mod:`showctl.control.safety`, its predicted paths and pair test
+compiled.
+
+:class:`CompiledBarrierFilter` is a :class:`showctl.control.safety.BarrierFilter` whose
+:meth:`~CompiledBarrierFilter.filter` builds the three candidate paths of every drone
+(nominal then brake, turned then brake, brake now), their bounding boxes and the chord minimum
+of each candidate pair in loops compiled by numba, with numpy's operation order for each
+element (no fastmath, so no fused multiply-adds), because the filter's choices sit on the
+safety boundary and a rounding difference there would change a decision:
+
+* what numpy computes with its own vector routines stays numpy's, called the same way: the
+  dense product of the linear part (``base``, BLAS) and every ``expm1`` of the ramp responses.
+  A plan's ramp responses ``r(theta - t1)`` depend on the drone only through its number of
+  full braking ticks, so they are evaluated once per distinct number (``(K, S)`` tables, ``K``
+  about 40 at 8 m/s, 4 m/s^2, 20 Hz), not per drone (``(S, N)``);
+* the per-element arithmetic (the plans' sums, the paths, the boxes, the chords) is written in
+  the reference's order; the sums of three squares (numpy's ``@ ones(3)``) left to right;
+* the candidate pairs are the reference's (the same KD-tree call on the same centres, then the
+  same box test), and the escalation to the fixed point is the reference's loop.
+
+The statistics, the commands in flight, the lag's state and the ghost (prediction by telemetry
+age) are the reference's code. Layout: the paths are ``(3, N, S, 3)`` (a drone's samples
+contiguous for the pair test), not the reference's ``(3, S, N, 3)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from showctl.control.safety import _TURN_RIGHT, BarrierFilter, BarrierStep, _pulse, _sample_times
+from showctl.geometry import close_pairs
+from showctl.kernel._jit import njit
+from showctl.kernel.pairs import cell_pairs
+from showctl.sim.plant import advance, free_response, ramp_response
+
+
+@njit
+def plan_coeffs_into(v: np.ndarray, dt: float, max_a: float, max_h: float, max_v: float,
+                     d: np.ndarray, ab: np.ndarray, nfull: np.ndarray, remdt: np.ndarray,
+                     first: np.ndarray) -> None:
+    """The per-drone part of the reference's ``_plan`` (and ``_brake_accel_limit``) for the
+    velocities to cancel ``v`` ``(N, 3)``: the brake direction ``d``, its acceleration ``ab``,
+    the full braking ticks ``nfull``, the last partial tick ``rem / dt`` and the first
+    command ``first``."""
+    for q in range(v.shape[0]):
+        vx = v[q, 0]
+        vy = v[q, 1]
+        vz = v[q, 2]
+        vm = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if vm > 1e-12:
+            dx = -vx / vm
+            dy = -vy / vm
+            dz = -vz / vm
+            h = math.hypot(dx, dy)
+            lim = min(max_a, min(max_h / h, max_v / abs(dz))) * (1.0 - 1e-9)
+        else:
+            dx = 0.0
+            dy = 0.0
+            dz = 0.0
+            lim = 1.0
+        d[q, 0] = dx
+        d[q, 1] = dy
+        d[q, 2] = dz
+        ab[q] = lim
+        nf = math.floor(vm / (lim * dt))
+        nfull[q] = nf
+        remdt[q] = (vm - nf * lim * dt) / dt
+        f = min(lim, vm / dt)
+        first[q, 0] = dx * f
+        first[q, 1] = dy * f
+        first[q, 2] = dz * f
+
+
+@njit
+def paths_into(base: np.ndarray, cand: np.ndarray, u_nom: np.ndarray, u_alt: np.ndarray,
+               r0: np.ndarray, tab1: np.ndarray, tab2: np.ndarray, inv: np.ndarray,
+               ab: np.ndarray, remdt: np.ndarray, d: np.ndarray, stale: np.ndarray,
+               traj: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """The three candidate paths ``traj`` ``(3, N, S, 3)`` and each drone's box over them.
+
+    ``base`` ``(S, N, 3)`` the linear part; ``cand`` ``(S,)`` the held command's pulse;
+    ``u_nom``, ``u_alt`` ``(N, 3)``; per plan ``c`` (0 nominal, 1 turned, 2 brake now):
+    ``r0[c]`` ``(S,)``, ``tab1[c]``, ``tab2[c]`` ``(K, S)`` ramp responses at ``t1`` and
+    ``t1 + dt`` for the drone's row ``inv[c, n]``, ``ab[c]``, ``remdt[c]`` (``rem / dt``)
+    ``(N,)``, ``d[c]`` ``(N, 3)``. Stale drones' three paths are ``base + own``. ``lo``,
+    ``hi`` ``(N, 3)``: the boxes (over all three paths, every sample; NaN if one is)."""
+    ns = base.shape[0]
+    n = base.shape[1]
+    for q in range(n):
+        l0 = math.inf
+        l1 = math.inf
+        l2 = math.inf
+        h0 = -math.inf
+        h1 = -math.inf
+        h2 = -math.inf
+        bad = False
+        for c in range(3):
+            own = u_alt if c == 1 else u_nom
+            o0 = own[q, 0]
+            o1 = own[q, 1]
+            o2 = own[q, 2]
+            row = inv[c, q]
+            a_ = ab[c, q]
+            rd = remdt[c, q]
+            d0 = d[c, q, 0]
+            d1 = d[c, q, 1]
+            d2 = d[c, q, 2]
+            for s in range(ns):
+                cs = cand[s]
+                if stale[q]:
+                    x0 = base[s, q, 0] + cs * u_nom[q, 0]
+                    x1 = base[s, q, 1] + cs * u_nom[q, 1]
+                    x2 = base[s, q, 2] + cs * u_nom[q, 2]
+                else:
+                    r1 = tab1[c, row, s]
+                    g = a_ * (r0[c, s] - r1) + rd * (r1 - tab2[c, row, s])
+                    if c == 2:
+                        x0 = base[s, q, 0] + d0 * g
+                        x1 = base[s, q, 1] + d1 * g
+                        x2 = base[s, q, 2] + d2 * g
+                    else:
+                        x0 = (base[s, q, 0] + cs * o0) + d0 * g
+                        x1 = (base[s, q, 1] + cs * o1) + d1 * g
+                        x2 = (base[s, q, 2] + cs * o2) + d2 * g
+                traj[c, q, s, 0] = x0
+                traj[c, q, s, 1] = x1
+                traj[c, q, s, 2] = x2
+                l0 = x0 if x0 < l0 else l0
+                l1 = x1 if x1 < l1 else l1
+                l2 = x2 if x2 < l2 else l2
+                h0 = x0 if x0 > h0 else h0
+                h1 = x1 if x1 > h1 else h1
+                h2 = x2 if x2 > h2 else h2
+                bad = bad | (x0 != x0) | (x1 != x1) | (x2 != x2)
+        if bad:  # numpy's min and max propagate NaN
+            l0 = l1 = l2 = h0 = h1 = h2 = math.nan
+        lo[q, 0] = l0
+        lo[q, 1] = l1
+        lo[q, 2] = l2
+        hi[q, 0] = h0
+        hi[q, 1] = h1
+        hi[q, 2] = h2
+
+
+@njit
+def box_pairs(lo: np.ndarray, hi: np.ndarray, finite: np.ndarray, need: float
+              ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The reference's candidate pairs: drones whose boxes ``lo``, ``hi`` are closer than
+    ``need`` (searched on a cell grid among the boxes' centres within ``need + 2 r_max``, the
+    radius of the reference's KD-tree query), finite drones only, ``i < j``. ``ok`` False:
+    the grid would be too sparse (the caller uses the KD-tree)."""
+    n = lo.shape[0]
+    ctr = np.empty((n, 3))
+    r_max = 0.0
+    nf = 0
+    for q in range(n):
+        for k in range(3):
+            ctr[q, k] = 0.5 * (lo[q, k] + hi[q, k])
+        if finite[q]:
+            nf += 1
+            w0 = hi[q, 0] - lo[q, 0]
+            w1 = hi[q, 1] - lo[q, 1]
+            w2 = hi[q, 2] - lo[q, 2]
+            rad = 0.5 * math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            if rad > r_max or rad != rad:
+                r_max = rad
+        else:
+            ctr[q, 0] = 0.0
+            ctr[q, 1] = 0.0
+            ctr[q, 2] = 0.0
+    empty = np.zeros(0, dtype=np.int64)
+    if nf < 2:
+        return empty, empty.copy(), True
+    pi, pj, ok = cell_pairs(ctr, need + 2.0 * r_max)
+    if not ok:
+        return empty, empty.copy(), False
+    keep = np.zeros(pi.shape[0], dtype=np.bool_)
+    nk = 0
+    need2 = need * need
+    for p in range(pi.shape[0]):
+        a = pi[p]
+        b = pj[p]
+        if not (finite[a] and finite[b]):
+            continue
+        s0 = max(max(lo[b, 0] - hi[a, 0], lo[a, 0] - hi[b, 0]), 0.0)
+        s1 = max(max(lo[b, 1] - hi[a, 1], lo[a, 1] - hi[b, 1]), 0.0)
+        s2 = max(max(lo[b, 2] - hi[a, 2], lo[a, 2] - hi[b, 2]), 0.0)
+        if s0 * s0 + s1 * s1 + s2 * s2 < need2:
+            keep[p] = True
+            nk += 1
+    oi = np.empty(nk, dtype=np.int64)
+    oj = np.empty(nk, dtype=np.int64)
+    w = 0
+    for p in range(pi.shape[0]):
+        if keep[p]:
+            oi[w] = pi[p]
+            oj[w] = pj[p]
+            w += 1
+    return oi, oj, True
+
+
+@njit
+def dmin_into(traj: np.ndarray, i: np.ndarray, j: np.ndarray, sel: np.ndarray,
+              li: np.ndarray, lj: np.ndarray, out: np.ndarray) -> None:
+    """Chord minimum over the horizon of pairs ``sel`` (drones ``i[sel]``, ``j[sel]`` on their
+    paths ``li``, ``lj``), as :func:`showctl.geometry.chord_closest_approach` then ``min``."""
+    ns = traj.shape[2]
+    for q in range(sel.shape[0]):
+        p = sel[q]
+        a = i[p]
+        b = j[p]
+        la = li[q]
+        lb = lj[q]
+        m = math.inf
+        x0 = traj[la, a, 0, 0] - traj[lb, b, 0, 0]
+        y0 = traj[la, a, 0, 1] - traj[lb, b, 0, 1]
+        z0 = traj[la, a, 0, 2] - traj[lb, b, 0, 2]
+        for s in range(1, ns):
+            x1 = traj[la, a, s, 0] - traj[lb, b, s, 0]
+            y1 = traj[la, a, s, 1] - traj[lb, b, s, 1]
+            z1 = traj[la, a, s, 2] - traj[lb, b, s, 2]
+            dx = x1 - x0
+            dy = y1 - y0
+            dz = z1 - z0
+            dd = dx * dx + dy * dy + dz * dz
+            dot = x0 * dx + y0 * dy + z0 * dz
+            t = -dot / (dd if dd > 0 else 1.0)
+            t = min(max(t, 0.0), 1.0)
+            rx = x0 + t * dx
+            ry = y0 + t * dy
+            rz = z0 + t * dz
+            dist = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if dist < m or dist != dist:
+                if m == m:
+                    m = dist
+            x0 = x1
+            y0 = y1
+            z0 = z1
+        out[q] = m
+
+
+class CompiledBarrierFilter(BarrierFilter):
+    """:class:`showctl.control.safety.BarrierFilter` with its paths and pair test compiled;
+    the same commands, statistics and state (tests hold them to 1e-9)."""
+
+    def _plan_coeffs(self, v_eff: np.ndarray, start_s: float, theta: np.ndarray, dt: float
+                     ) -> tuple[np.ndarray, ...]:
+        """The reference's ``_plan`` up to its paths: ``(r0, tab1, tab2, inv, ab, rem / dt, d,
+        first)``, its ``(S, N)`` ramp responses as ``(K, S)`` tables over the distinct
+        numbers of full braking ticks (numpy's ``expm1``, as the reference)."""
+        p = self.params
+        tau = p.response.lag_s
+        n = v_eff.shape[0]
+        d = np.empty((n, 3))
+        ab = np.empty(n)
+        nfull = np.empty(n)
+        remdt = np.empty(n)
+        first = np.empty((n, 3))
+        plan_coeffs_into(np.ascontiguousarray(v_eff, dtype=np.float64), dt,
+                         float(p.max_accel_m_s2), float(p.max_horizontal_accel_m_s2),
+                         float(p.max_vertical_accel_m_s2), d, ab, nfull, remdt, first)
+        uniq, inv = np.unique(nfull, return_inverse=True)
+        t1 = (start_s + uniq * dt)[:, None]
+        th = theta[None, :]
+        r0 = ramp_response(theta - start_s, tau)
+        tab1 = ramp_response(th - t1, tau)
+        tab2 = ramp_response(th - t1 - dt, tau)
+        return r0, tab1, tab2, inv.reshape(-1), ab, remdt, d, first
+
+    def filter(
+        self,
+        pos_enu_m: np.ndarray,
+        vel_enu_m_s: np.ndarray,
+        accel_enu_m_s2: np.ndarray,
+        dt_s: float,
+        fresh: np.ndarray | None = None,
+        age_s: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """:meth:`showctl.control.safety.BarrierFilter.filter`, compiled (same arguments)."""
+        if self._dt is None or abs(dt_s - self._dt) > 1e-12:
+            self._setup(dt_s)
+        p = self.params
+        dt = float(dt_s)
+        tau, lat = p.response.lag_s, self._lat
+        n = self.n
+        pos = np.asarray(pos_enu_m, dtype=float)
+        vel = np.asarray(vel_enu_m_s, dtype=float)
+        u_nom = np.asarray(accel_enu_m_s2, dtype=float)
+        finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
+        fr = finite if fresh is None else (np.asarray(fresh, dtype=bool) & finite)
+        pos = np.where(finite[:, None], pos, 0.0)
+        vel = np.where(finite[:, None], vel, 0.0)
+        ages = self.age_s if age_s is None else age_s
+        if ages is not None:
+            age = np.asarray(ages, dtype=float)
+            pos, vel, known = self._predict_by_age(pos, vel, age)
+            old_ = finite & ~(known & (age <= p.max_age_s))
+            self.aged_out_drone_ticks += int(np.count_nonzero(old_ & fr))
+            fr = fr & ~old_
+        a0 = self._acc
+        pend = list(self._sent)
+        starts = [max(0.0, lat - (m + 1) * dt) for m in range(len(pend))]
+        ends = [lat - m * dt for m in range(len(pend))]
+        v_eff = vel + tau * a0
+        for m, (s, e) in enumerate(zip(starts, ends, strict=True)):
+            v_eff = v_eff + pend[-1 - m] * max(0.0, e - s)
+        vm_max = float(np.sqrt(np.square(v_eff).sum(axis=1)).max(initial=0.0))
+        a_b_min = float(self._brake_accel_limit(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]))
+                        .min())
+        hold = self._hold
+        t_end = (lat + 2.0 * dt + (hold - dt) + (vm_max + p.accel_bound_m_s2 * hold) / a_b_min
+                 + dt)
+        step = p.sample_s
+        theta = _sample_times(t_end, step, tau)
+        ns = len(theta)
+        cols = [np.ones(ns), theta, free_response(theta, tau)]
+        xs = [pos, vel, a0]
+        for m, (s, e) in enumerate(zip(starts, ends, strict=True)):
+            if e > s:
+                cols.append(_pulse(theta, s, e - s, tau))
+                xs.append(pend[-1 - m])
+        base_c = np.stack(cols, axis=1)
+        base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)
+        cand = _pulse(theta, lat, hold, tau)
+        u_alt = u_nom @ _TURN_RIGHT
+        plans = [self._plan_coeffs(v_eff + u_nom * hold, lat + hold, theta, dt),
+                 self._plan_coeffs(v_eff + u_alt * hold, lat + hold, theta, dt),
+                 self._plan_coeffs(v_eff, lat, theta, dt)]
+        kmax = max(pl[1].shape[0] for pl in plans)
+        tab1 = np.zeros((3, kmax, ns))
+        tab2 = np.zeros((3, kmax, ns))
+        for c, pl in enumerate(plans):
+            tab1[c, :pl[1].shape[0]] = pl[1]
+            tab2[c, :pl[2].shape[0]] = pl[2]
+        u_brk = plans[2][7]
+        stale = finite & ~fr
+        traj = np.empty((3, n, ns, 3))
+        lo = np.empty((n, 3))
+        hi = np.empty((n, 3))
+        paths_into(np.ascontiguousarray(base), np.ascontiguousarray(cand),
+                   np.ascontiguousarray(u_nom), np.ascontiguousarray(u_alt),
+                   np.stack([pl[0] for pl in plans]), tab1, tab2,
+                   np.stack([pl[3] for pl in plans]).astype(np.int64),
+                   np.stack([pl[4] for pl in plans]), np.stack([pl[5] for pl in plans]),
+                   np.stack([pl[6] for pl in plans]), stale, traj, lo, hi)
+        a_bound = p.accel_bound_m_s2
+        chord_err = 2.0 * a_bound * step * step / 8.0
+        need = p.keep_m + self._margin + chord_err + 2.0 * a_bound * tau * tau * math.exp(-7.0)
+        pi_, pj_, ok = box_pairs(lo, hi, finite, need)
+        if ok:
+            pairs = np.stack([pi_, pj_], axis=1)
+        else:  # a domain too sparse for a cell grid: the reference's KD-tree
+            ctr = 0.5 * (lo + hi)
+            rad = 0.5 * np.sqrt(np.square(hi - lo) @ np.ones(3))
+            r_max = float(rad[finite].max(initial=0.0))
+            pairs = close_pairs(ctr, need + 2.0 * r_max, mask=finite)
+            if len(pairs):
+                a_, b_ = pairs[:, 0], pairs[:, 1]
+                sep = np.maximum(np.maximum(lo[b_] - hi[a_], lo[a_] - hi[b_]), 0.0)
+                pairs = pairs[np.square(sep) @ np.ones(3) < need * need]
+        level = np.zeros(n, dtype=np.intp)
+        i, j = ((np.ascontiguousarray(pairs[:, 0], dtype=np.int64),
+                 np.ascontiguousarray(pairs[:, 1], dtype=np.int64)) if len(pairs)
+                else (np.zeros(0, np.int64), np.zeros(0, np.int64)))
+        npairs = len(pairs)
+
+        def dmin(sel: np.ndarray, li: np.ndarray, lj: np.ndarray) -> np.ndarray:
+            out = np.empty(len(sel))
+            dmin_into(traj, i, j, sel.astype(np.int64), li.astype(np.int64),
+                      lj.astype(np.int64), out)
+            return out
+
+        d_bb = np.full(npairs, np.nan)
+        tol = 0.0 if self.ticks == 0 else 2.0 * chord_err
+
+        def fallback(sel: np.ndarray) -> np.ndarray:
+            miss = sel[np.isnan(d_bb[sel])]
+            if len(miss):
+                two = np.full(len(miss), 2, dtype=np.intp)
+                d_bb[miss] = dmin(miss, two, two)
+            out: np.ndarray = d_bb[sel]
+            return out
+
+        if self.ticks == 0:
+            self.initial_unsafe_pairs = int(np.count_nonzero(
+                fallback(np.arange(npairs)) < need))
+        allp = np.arange(npairs)
+        fixed = stale
+        level[stale] = 2
+        todo = allp[~(fixed[i] & fixed[j])] if npairs else allp
+        d_sent = np.full(npairs, math.inf)
+        for _ in range(2 * n + 2):
+            if not len(todo):
+                break
+            dd = dmin(todo, level[i[todo]], level[j[todo]])
+            d_sent[todo] = dd
+            fail = dd < need - 1e-9
+            bad = todo[fail]
+            if len(bad):
+                fb = fallback(bad)
+                thr = np.where(fb < need - tol, fb, need)
+                bad = bad[dd[fail] < thr - 1e-9]
+            new = np.zeros(n, dtype=bool)
+            new[i[bad]] = True
+            new[j[bad]] = True
+            new &= fr & (level < 2)
+            if not new.any():
+                break
+            level[new] += 1
+            touched = new[i] | new[j]
+            todo = allp[touched & ~((level[i] == 2) & (level[j] == 2))]
+        both = allp[(level[i] == 2) & (level[j] == 2)]
+        d_sent[both] = fallback(both)
+        known_d = d_bb[~np.isnan(d_bb)]
+        unresolved = int(np.count_nonzero(known_d < need - tol))
+        brake = (level == 2) & fr
+        turned = (level == 1) & fr
+        out = np.where(brake[:, None], u_brk, np.where(turned[:, None], u_alt, u_nom))
+        seq = [*self._sent, out]
+        old, cur = seq[0], seq[1]
+        a = a0
+        if tau > 0.0:
+            f = self._f
+            if f > 0.0:
+                a = old + (a - old) * math.exp(-f / tau)
+            a = cur + (a - cur) * math.exp(-(dt - f) / tau)
+            self._acc = np.where(finite[:, None], a, 0.0)
+        self._sent.append(out)
+        gp, gv, ga = self._ghost
+        old, cur = np.nan_to_num(old), np.nan_to_num(cur)
+        self._hist.append((gp, gv, ga, old, cur))
+        if self._f > 0.0:
+            gp, gv, ga = advance(gp, gv, ga, old, self._f, tau)
+        self._ghost = advance(gp, gv, ga, cur, dt - self._f, tau)
+        dmin_sent = float(d_sent.min(initial=math.inf))
+        self.ticks += 1
+        self.braking_drone_ticks += int(brake.sum())
+        self.unresolved_pair_ticks += unresolved
+        self.min_predicted_m = min(self.min_predicted_m, dmin_sent)
+        self.last = BarrierStep(brake, turned, len(pairs), unresolved, dmin_sent)
+        return out
