@@ -237,6 +237,9 @@ class _ShowCpu:
             "show_ticks": len(ticks),
             "show_tick_cpu_p50_ms": round(float(np.percentile(ticks, 50)) * 1e3, 2),
             "show_tick_cpu_p99_ms": round(float(np.percentile(ticks, 99)) * 1e3, 2),
+            "show_tick_cpu_worst_ms": {  # tick index -> CPU ms: periodic work or backlog
+                int(k): round(float(ticks[k]) * 1e3, 1) for k in np.argsort(ticks)[-8:][::-1]
+            },
             "fly_cpu_fraction_during_show": (
                 round((self.last[1] - self.first[1]) / wall, 4) if wall > 0 else None
             ),

@@ -165,7 +165,7 @@ class UdpLink(Link):
         s.bind((host, 0))
         s.setblocking(False)
         s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # bursts of 1000 vehicles
         self.sock = s
 
     def send(self, buf: bytes) -> None:
