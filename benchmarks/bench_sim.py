@@ -14,9 +14,11 @@ each figure beside its baseline from the same run:
   Python (what ``fly`` runs; the law compiled or not);
 * ``dense``: a plain dense N x N numpy version of the same law, for N <= 1000;
 * ``barrier``: the same show with ``controller.avoidance.method: barrier`` (the law's command
-  through the safety filter, on vehicles with the 0.5 s lag and 0.1 s latency it assumes; the
-  filter itself is numpy), beside the APF loop: the filter's cost per drone-step, and the same
-  on ``shows/crossing_100_barrier.yaml``;
+  through the safety filter, on vehicles with the 0.5 s lag and 0.1 s latency it assumes),
+  beside the APF loop, with the numpy filter and the compiled one (``compiled_*``): the
+  filter's cost per drone-step, wall and CPU; at N = 1000 and on
+  ``shows/crossing_100_barrier.yaml`` also the filter alone (``filter_*``: the loop's inputs
+  replayed through both filters, thread CPU time, and their largest command difference);
 * ``ten_minute_show``: ``benchmarks/bench_preflight.py``'s 1000-drone, 10-minute show simulated
   at 50 Hz whole with the kernels, and its first minute with numpy (times 10 for the baseline);
 * memory: peak traced allocation (tracemalloc, numpy side; the kernels' own scratch is listed
@@ -27,7 +29,8 @@ each figure beside its baseline from the same run:
 Wall clock is best of repeats on a shared machine; the thread's CPU time discounts waiting
 for a core. Prints one JSON object.
 
-Run: ``python benchmarks/bench_sim.py [--quick]``.
+Run: ``python benchmarks/bench_sim.py [--quick] [--barrier]`` (``--barrier``: only the barrier
+figures, N = 1000 and the crossing).
 """
 
 from __future__ import annotations
@@ -81,10 +84,18 @@ def grid_show(n: int, seed: int = 0, method: str = "apf") -> Any:
     return load_show_dict(raw, path=f"<bench {n}>")
 
 
-def time_loop(show: Any, steps: int, dt: float, reps: int) -> dict[str, float]:
-    """Best and median wall time per step over ``reps`` runs of the same ``steps`` window."""
+def time_loop(show: Any, steps: int, dt: float, reps: int, compiled_filter: bool = False
+              ) -> dict[str, float]:
+    """Best and median wall time per step over ``reps`` runs of the same ``steps`` window
+    (``compiled_filter``: the barrier filter of :mod:`showctl.kernel.barrier`, as
+    ``simulate`` uses with numba; else the numpy filter)."""
     resp = response_for_show(show)  # None (ideal vehicles) for apf, as simulate does
     ctrl = controller_from_show(show, dt_s=dt, response=resp)
+    if compiled_filter and ctrl.safety_filter is not None:
+        from showctl.kernel.barrier import CompiledBarrierFilter
+
+        ctrl.safety_filter = CompiledBarrierFilter(ctrl.safety_filter.params,
+                                                   ctrl.safety_filter.n)
     ctrl.reference = BlockReference(show.reference, t0_s=0.0, dt_s=dt)  # as simulate does
     per_step = []
     cpu_per_step = []
@@ -209,16 +220,75 @@ def compile_figures() -> dict[str, float]:
     return out
 
 
-def barrier_figures(apf: dict[str, float], bar: dict[str, float], n: int) -> dict[str, float]:
-    """The barrier loop beside the APF-only loop measured in the same run."""
+def barrier_figures(apf: dict[str, float], bar: dict[str, float], n: int, prefix: str = ""
+                    ) -> dict[str, float]:
+    """The barrier loop beside the APF-only loop measured in the same run (wall and process
+    CPU time); ``prefix`` names the filter (``""`` numpy, ``"compiled_"``)."""
     return {
-        "barrier_loop_s_per_step": bar["s_per_step"],
-        "barrier_loop_drone_steps_per_s": n / bar["s_per_step"],
-        "barrier_over_apf_time_ratio": bar["s_per_step"] / apf["s_per_step"],
-        "barrier_filter_s_per_drone_step": (bar["s_per_step"] - apf["s_per_step"]) / n,
+        f"{prefix}barrier_loop_s_per_step": bar["s_per_step"],
+        f"{prefix}barrier_loop_cpu_s_per_step": bar["cpu_s_per_step"],
+        f"{prefix}barrier_loop_drone_steps_per_s": n / bar["s_per_step"],
+        f"{prefix}barrier_over_apf_time_ratio": bar["s_per_step"] / apf["s_per_step"],
+        f"{prefix}barrier_filter_s_per_drone_step": (bar["s_per_step"] - apf["s_per_step"]) / n,
+        f"{prefix}barrier_filter_cpu_s_per_drone_step": (
+            (bar["cpu_s_per_step"] - apf["cpu_s_per_step"]) / n),
         "apf_s_per_drone_step": apf["s_per_step"] / n,
-        "barrier_braking_drone_ticks_per_step": bar["braking_drone_ticks_per_step"],
+        "apf_cpu_s_per_drone_step": apf["cpu_s_per_step"] / n,
+        f"{prefix}barrier_braking_drone_ticks_per_step": bar["braking_drone_ticks_per_step"],
     }
+
+
+def filter_replay(show: Any, steps: int, dt: float, reps: int) -> dict[str, float]:
+    """The barrier filter alone: the inputs it gets in ``steps`` ticks of the show's loop,
+    replayed through the numpy filter and the compiled one (fresh state each, best of
+    ``reps``); wall and thread CPU time per drone-step, and the largest command difference."""
+    from showctl.control.safety import BarrierFilter
+    from showctl.kernel.barrier import CompiledBarrierFilter
+
+    rec: list[tuple[Any, ...]] = []
+
+    class Recording(BarrierFilter):
+        def filter(self, pos: Any, vel: Any, acc: Any, dt_s: float, fresh: Any = None,
+                   age_s: Any = None) -> Any:
+            rec.append((pos.copy(), vel.copy(), acc.copy(),
+                        None if fresh is None else np.array(fresh)))
+            return super().filter(pos, vel, acc, dt_s, fresh=fresh, age_s=age_s)
+
+    resp = response_for_show(show)
+    ctrl = controller_from_show(show, dt_s=dt, response=resp)
+    ctrl.reference = BlockReference(show.reference, t0_s=0.0, dt_s=dt)
+    assert ctrl.safety_filter is not None
+    filt = ctrl.safety_filter = Recording(ctrl.safety_filter.params, ctrl.safety_filter.n)
+    be = make_plant(show.initial_enu_m, dt_s=dt, response=resp)
+    for k in range(steps):
+        pos, vel = be.states()
+        be.send(ctrl.step(k * dt, pos, vel, dt))
+    n = show.n
+    out: dict[str, float] = {}
+    cmds: dict[str, list[Any]] = {}
+    for label, cls in (("numpy", BarrierFilter), ("compiled", CompiledBarrierFilter)):
+        walls, cpus = [], []
+        for _ in range(reps):
+            f = cls(filt.params, n)
+            res = []
+            t0, c0 = time.perf_counter(), time.thread_time()
+            for pos, vel, acc, fr in rec:
+                res.append(f.filter(pos, vel, acc, dt, fresh=fr))
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.thread_time() - c0)
+        cmds[label] = res
+        out[f"filter_{label}_s_per_drone_step"] = min(walls) / (steps * n)
+        out[f"filter_{label}_cpu_s_per_drone_step"] = min(cpus) / (steps * n)
+        out["filter_braking_drone_ticks_per_step"] = f.braking_drone_ticks / steps
+        out["filter_turned_drones_last_step"] = float(f.last.turned.sum()) if f.last else 0.0
+    out["filter_speedup_wall"] = (out["filter_numpy_s_per_drone_step"]
+                                  / out["filter_compiled_s_per_drone_step"])
+    out["filter_speedup_cpu"] = (out["filter_numpy_cpu_s_per_drone_step"]
+                                 / out["filter_compiled_cpu_s_per_drone_step"])
+    out["filter_max_command_difference_m_s2"] = max(
+        (float(np.abs(a - b).max()) for a, b in zip(cmds["numpy"], cmds["compiled"],
+                                                    strict=True)), default=0.0)
+    return out
 
 
 def crossing_figures(dt: float, reps: int) -> dict[str, Any]:
@@ -231,9 +301,12 @@ def crossing_figures(dt: float, reps: int) -> dict[str, Any]:
     steps = int(round(float(bshow.duration_s) / dt))
     apf = time_loop(ashow, steps, dt, reps)
     bar = time_loop(bshow, steps, dt, reps)
+    bar_c = time_loop(bshow, steps, dt, reps, compiled_filter=True)
     sim_b = simulate(bshow, dt_s=dt, record_every=10**9)
     sim_a = simulate(ashow, dt_s=dt, record_every=10**9)
     return {"n": 100, "steps": steps, **barrier_figures(apf, bar, 100),
+            **barrier_figures(apf, bar_c, 100, "compiled_"),
+            **filter_replay(bshow, steps, dt, reps),
             "apf_min_distance_m": sim_a.metrics.min_inter_drone_distance_m,
             "barrier_min_distance_m": sim_b.metrics.min_inter_drone_distance_m,
             "barrier_final_formation_error_m": sim_b.metrics.final_formation_error_m}
@@ -341,15 +414,38 @@ def ten_minute_show(quick: bool) -> dict[str, Any]:
     }
 
 
+def barrier_only(dt: float) -> None:
+    """``--barrier``: the barrier rows of :func:`main` alone (N = 1000, 200 steps, and the
+    crossing), with the machine's load."""
+    simulate(grid_show(100), dt_s=dt, duration_s=0.2, kernel="numba")  # load the kernels
+    n, st = 1000, 200
+    loop = time_loop(grid_show(n), st, dt, 2)
+    bshow = grid_show(n, method="barrier")
+    bar = time_loop(bshow, st, dt, 1)
+    bar_c = time_loop(bshow, st, dt, 1, compiled_filter=True)
+    row = {"n": n, "steps": st, **barrier_figures(loop, bar, n),
+           **barrier_figures(loop, bar_c, n, "compiled_"), **filter_replay(bshow, st, dt, 2)}
+    print(dumps_json({"benchmark": "bench_sim --barrier", "python": platform.python_version(),
+                      "numpy": np.__version__, "cpu_count": os.cpu_count(),
+                      "load_average_1_5_15_min": list(os.getloadavg()), "grid_1000": row,
+                      "crossing_100": crossing_figures(dt, 1),
+                      "load_average_after": list(os.getloadavg())}))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps and sizes (smoke run)")
+    ap.add_argument("--barrier", action="store_true",
+                    help="only the barrier figures (N = 1000 and the 100-drone crossing)")
     args = ap.parse_args()
     from showctl.kernel import numba_available
 
     if not numba_available():
         raise SystemExit("bench_sim: numba is not installed (pip install numba)")
     dt = 0.02
+    if args.barrier:
+        barrier_only(dt)
+        return
     sizes = [100, 1000, 3000] if args.quick else [100, 1000, 2000, 5000, 10000]
     budget = 2e5 if args.quick else 2e6  # drone-steps per size
     steps = 200
@@ -400,7 +496,10 @@ def main() -> None:
                 row["dense_drone_steps_per_s"] = n / dense["s_per_step"]
             bshow = grid_show(n, method="barrier")
             bar = time_loop(bshow, st, dt, max(1, reps // 8))
-            row |= barrier_figures(loop, bar, n)
+            bar_c = time_loop(bshow, st, dt, max(1, reps // 8), compiled_filter=True)
+            row |= barrier_figures(loop, bar, n) | barrier_figures(loop, bar_c, n, "compiled_")
+            if n == 1000:
+                row |= filter_replay(bshow, st, dt, 2)
         rows.append(row)
         print(dumps_json({"progress": n}), file=sys.stderr)
     big = [r for r in rows if r["n"] >= 1000]

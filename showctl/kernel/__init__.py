@@ -23,8 +23,10 @@ otherwise (numba is an optional speed-up, never required). Compiled functions us
   back to Python only for rare events (a grid too sparse for cells, a non-finite state, a full
   buffer of close pairs).
 
-The barrier safety filter (:mod:`showctl.control.safety`) is not compiled: its cost is the
-numpy construction of its predicted paths, and its discrete choices ride the safety boundary.
+* :mod:`showctl.kernel.barrier`: the barrier safety filter of :mod:`showctl.control.safety`
+  with its predicted paths, boxes, candidate pairs and chord test compiled in numpy's order of
+  operations (its choices ride the safety boundary: the tests hold it bit for bit), what
+  ``simulate`` uses with ``method: barrier``.
 """
 
 from __future__ import annotations

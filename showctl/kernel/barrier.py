@@ -8,19 +8,26 @@ of each candidate pair in loops compiled by numba, with numpy's operation order 
 element (no fastmath, so no fused multiply-adds), because the filter's choices sit on the
 safety boundary and a rounding difference there would change a decision:
 
-* what numpy computes with its own vector routines stays numpy's, called the same way: the
-  dense product of the linear part (``base``, BLAS) and every ``expm1`` of the ramp responses.
-  A plan's ramp responses ``r(theta - t1)`` depend on the drone only through its number of
-  full braking ticks, so they are evaluated once per distinct number (``(K, S)`` tables, ``K``
-  about 40 at 8 m/s, 4 m/s^2, 20 Hz), not per drone (``(S, N)``);
+* what numpy computes with its own vector routines stays numpy's, called on the same values:
+  the dense product of the linear part (``base``, BLAS) and every ``expm1`` of the ramp
+  responses (numpy's AVX-512 ``expm1`` and the C library's, which numba calls, differ in the
+  last bit for about 2 % of arguments). A plan's ramp responses ``r(theta - t1)`` depend on
+  the drone only through its number of full braking ticks, so they are evaluated once per
+  number (``(K, S)`` tables, ``K`` up to 100 at 8 m/s, 4 m/s^2, 50 Hz), not per drone
+  (``(S, N)``);
 * the per-element arithmetic (the plans' sums, the paths, the boxes, the chords) is written in
   the reference's order; the sums of three squares (numpy's ``@ ones(3)``) left to right;
-* the candidate pairs are the reference's (the same KD-tree call on the same centres, then the
-  same box test), and the escalation to the fixed point is the reference's loop.
+* the candidate pairs are the reference's set, the pairs whose boxes are closer than ``need``:
+  found on a cell grid among the box centres within the radius of the reference's KD-tree
+  query (:func:`box_pairs`; the KD-tree itself when the grid would be too sparse), and the
+  escalation to the fixed point is the reference's loop.
 
-The statistics, the commands in flight, the lag's state and the ghost (prediction by telemetry
-age) are the reference's code. Layout: the paths are ``(3, N, S, 3)`` (a drone's samples
-contiguous for the pair test), not the reference's ``(3, S, N, 3)``.
+The code outside the compiled parts is the reference's ``filter`` (the inputs, the commands in
+flight, the lag's state, the ghost of the prediction by telemetry age, the escalation, the
+statistics), repeated here because it is one method there; a change to it in
+:mod:`showctl.control.safety` must be made here too (the lockstep tests catch a difference).
+Layout: the paths are ``(3, N, S, 3)`` (a drone's samples contiguous for the pair test), not
+the reference's ``(3, S, N, 3)``.
 """
 
 from __future__ import annotations
@@ -245,29 +252,55 @@ class CompiledBarrierFilter(BarrierFilter):
     """:class:`showctl.control.safety.BarrierFilter` with its paths and pair test compiled;
     the same commands, statistics and state (tests hold them to 1e-9)."""
 
-    def _plan_coeffs(self, v_eff: np.ndarray, start_s: float, theta: np.ndarray, dt: float
-                     ) -> tuple[np.ndarray, ...]:
-        """The reference's ``_plan`` up to its paths: ``(r0, tab1, tab2, inv, ab, rem / dt, d,
-        first)``, its ``(S, N)`` ramp responses as ``(K, S)`` tables over the distinct
-        numbers of full braking ticks (numpy's ``expm1``, as the reference)."""
+    def _plans(self, v3: np.ndarray, starts: tuple[float, float, float], theta: np.ndarray,
+               dt: float) -> tuple[np.ndarray, ...]:
+        """The reference's ``_plan`` for the three candidates (velocities to cancel ``v3``
+        ``(3, N, 3)`` from ``starts``) up to its paths: ``(r0, tab1, tab2, inv, ab, rem / dt,
+        d, first)``. Its ``(S, N)`` ramp responses ``r(theta - t1)``, ``r(theta - t1 - dt)``
+        depend on the drone only through its number of full braking ticks: they come as
+        ``(3, K, S)`` tables (numpy's ``ramp_response`` on the same arguments, once per number,
+        in one call) and ``inv`` ``(3, N)`` the drones' rows."""
         p = self.params
         tau = p.response.lag_s
-        n = v_eff.shape[0]
-        d = np.empty((n, 3))
-        ab = np.empty(n)
-        nfull = np.empty(n)
-        remdt = np.empty(n)
-        first = np.empty((n, 3))
-        plan_coeffs_into(np.ascontiguousarray(v_eff, dtype=np.float64), dt,
-                         float(p.max_accel_m_s2), float(p.max_horizontal_accel_m_s2),
-                         float(p.max_vertical_accel_m_s2), d, ab, nfull, remdt, first)
-        uniq, inv = np.unique(nfull, return_inverse=True)
-        t1 = (start_s + uniq * dt)[:, None]
+        n = v3.shape[1]
+        d = np.empty((3, n, 3))
+        ab = np.empty((3, n))
+        nfull = np.empty((3, n))
+        remdt = np.empty((3, n))
+        first = np.empty((3, n, 3))
+        for c in range(3):
+            plan_coeffs_into(v3[c], dt, float(p.max_accel_m_s2),
+                             float(p.max_horizontal_accel_m_s2),
+                             float(p.max_vertical_accel_m_s2), d[c], ab[c], nfull[c],
+                             remdt[c], first[c])
+        ns = theta.shape[0]
+        lo_k = float(nfull.min(initial=0.0))
+        span = float(nfull.max(initial=0.0)) - lo_k + 1.0
+        if math.isfinite(span) and span <= 4096.0:  # every number of ticks from lo_k on
+            ks = [lo_k + np.arange(int(span), dtype=float)] * 3
+            inv = (nfull - lo_k).astype(np.int64)
+        else:  # the distinct numbers only
+            found = [np.unique(nfull[c], return_inverse=True) for c in range(3)]
+            ks = [f[0] for f in found]
+            inv = np.stack([f[1].reshape(-1) for f in found]).astype(np.int64)
         th = theta[None, :]
-        r0 = ramp_response(theta - start_s, tau)
-        tab1 = ramp_response(th - t1, tau)
-        tab2 = ramp_response(th - t1 - dt, tau)
-        return r0, tab1, tab2, inv.reshape(-1), ab, remdt, d, first
+        args = []
+        for c in range(3):
+            x1 = th - (starts[c] + ks[c] * dt)[:, None]  # th - t1, as the reference
+            args += [theta - starts[c], x1, x1 - dt]  # (th - t1) - dt
+        val = ramp_response(np.concatenate([x.reshape(-1) for x in args]), tau)
+        kmax = max(len(k) for k in ks)
+        r0 = np.empty((3, ns))
+        tab1 = np.zeros((3, kmax, ns))
+        tab2 = np.zeros((3, kmax, ns))
+        at = 0
+        for c in range(3):
+            m = len(ks[c]) * ns
+            r0[c] = val[at:at + ns]
+            tab1[c, :len(ks[c])] = val[at + ns:at + ns + m].reshape(-1, ns)
+            tab2[c, :len(ks[c])] = val[at + ns + m:at + ns + 2 * m].reshape(-1, ns)
+            at += ns + 2 * m
+        return r0, tab1, tab2, inv, ab, remdt, d, first
 
     def filter(
         self,
@@ -325,26 +358,17 @@ class CompiledBarrierFilter(BarrierFilter):
         base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)
         cand = _pulse(theta, lat, hold, tau)
         u_alt = u_nom @ _TURN_RIGHT
-        plans = [self._plan_coeffs(v_eff + u_nom * hold, lat + hold, theta, dt),
-                 self._plan_coeffs(v_eff + u_alt * hold, lat + hold, theta, dt),
-                 self._plan_coeffs(v_eff, lat, theta, dt)]
-        kmax = max(pl[1].shape[0] for pl in plans)
-        tab1 = np.zeros((3, kmax, ns))
-        tab2 = np.zeros((3, kmax, ns))
-        for c, pl in enumerate(plans):
-            tab1[c, :pl[1].shape[0]] = pl[1]
-            tab2[c, :pl[2].shape[0]] = pl[2]
-        u_brk = plans[2][7]
+        v3 = np.stack([v_eff + u_nom * hold, v_eff + u_alt * hold, v_eff])
+        r0, tab1, tab2, inv, ab, remdt, d, first = self._plans(
+            v3, (lat + hold, lat + hold, lat), theta, dt)
+        u_brk = first[2]
         stale = finite & ~fr
         traj = np.empty((3, n, ns, 3))
         lo = np.empty((n, 3))
         hi = np.empty((n, 3))
         paths_into(np.ascontiguousarray(base), np.ascontiguousarray(cand),
-                   np.ascontiguousarray(u_nom), np.ascontiguousarray(u_alt),
-                   np.stack([pl[0] for pl in plans]), tab1, tab2,
-                   np.stack([pl[3] for pl in plans]).astype(np.int64),
-                   np.stack([pl[4] for pl in plans]), np.stack([pl[5] for pl in plans]),
-                   np.stack([pl[6] for pl in plans]), stale, traj, lo, hi)
+                   np.ascontiguousarray(u_nom), np.ascontiguousarray(u_alt), r0, tab1, tab2,
+                   inv, ab, remdt, d, stale, traj, lo, hi)
         a_bound = p.accel_bound_m_s2
         chord_err = 2.0 * a_bound * step * step / 8.0
         need = p.keep_m + self._margin + chord_err + 2.0 * a_bound * tau * tau * math.exp(-7.0)

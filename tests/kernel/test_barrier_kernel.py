@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from showctl.control.adapter import controller_from_show, response_for_show
-from showctl.control.safety import BarrierFilter, BarrierParams, barrier_params
+from showctl.control.safety import BarrierFilter, BarrierParams
 from showctl.show import Show, load_show, load_show_dict
 from showctl.sim import LaggedDoubleIntegratorBackend, Setpoints, VehicleResponse, make_plant
 
@@ -120,14 +120,14 @@ def test_a_domain_too_sparse_for_cells_takes_the_kd_tree_and_agrees() -> None:
 
 def _pack(pos: np.ndarray, vel: np.ndarray, *, lag: float, lat: float, dt: float, steps: int,
           seed: int, stale_p: float = 0.0, age_max: float = 0.0, nan_p: float = 0.0,
-          chase: bool = True) -> Lockstep:
+          chase: bool = True, loss: float = 0.0) -> Lockstep:
     """Drones chasing one another at full acceleration (the worst nominal; ``chase=False``:
     no command) through both filters on the lagged plant; some states stale, aged or not
     finite at random."""
     rng = np.random.default_rng(seed)
     n = pos.shape[0]
-    lock = Lockstep(barrier_params(keep_m=1.0, max_accel_m_s2=A_MAX, lag_s=lag, latency_s=lat),
-                    n)
+    params = BarrierParams(1.0, A_MAX, response=VehicleResponse(lag, lat, loss=loss))
+    lock = Lockstep(params, n)  # with loss: a longer hold and the loss margin
     plant = LaggedDoubleIntegratorBackend(pos, vel, dt_s=dt, response=VehicleResponse(lag, lat))
     target = (np.arange(n) + 1) % n
     for k in range(steps):
@@ -171,17 +171,19 @@ def test_a_pack_of_eight_brakes_and_turns() -> None:
     stale_p=st.sampled_from([0.0, 0.0, 0.1]),
     age_max=st.sampled_from([0.0, 0.0, 0.3, 0.8]),
     nan_p=st.sampled_from([0.0, 0.0, 0.05]),
+    loss=st.sampled_from([0.0, 0.0, 0.2]),
 )
 def test_random_packs_agree(seed: int, n: int, lag: float, lat: float, dt: float, speed: float,
-                            spread: float, stale_p: float, age_max: float, nan_p: float) -> None:
-    """Random packs (some starting inside keep_m, some states stale, old or not finite): the
-    two filters agree at every tick."""
+                            spread: float, stale_p: float, age_max: float, nan_p: float,
+                            loss: float) -> None:
+    """Random packs (some starting inside keep_m, some states stale, old or not finite, some
+    filters allowing for 20 % loss): the two filters agree at every tick."""
     rng = np.random.default_rng(seed)
     pos = rng.uniform(-spread, spread, size=(n, 3)) * np.array([1.0, 1.0, 0.3])
     d = rng.normal(size=(n, 3))
     vel = speed * d / np.linalg.norm(d, axis=1, keepdims=True)
     _pack(pos, vel, lag=lag, lat=lat, dt=dt, steps=int(round(1.5 / dt)), seed=seed,
-          stale_p=stale_p, age_max=age_max, nan_p=nan_p)
+          stale_p=stale_p, age_max=age_max, nan_p=nan_p, loss=loss)
 
 
 def test_simulate_uses_the_compiled_filter_with_numba(monkeypatch: pytest.MonkeyPatch) -> None:
