@@ -215,7 +215,8 @@ def test_sparse_domain_hands_ticks_to_the_reference() -> None:
     show = load_show_dict(_scatter_raw(60, 3, 2000.0, 2.0, 1.0), path="<sparse>")
     a, b = both(show)
     assert_same(a, b)
-    assert a.metrics.min_inter_drone_distance_m < 2.5
+    low = a.metrics.min_inter_drone_distance_m
+    assert low is not None and low < 2.5
 
 
 @pytest.mark.timeout(300)
