@@ -36,7 +36,7 @@ import math
 
 import numpy as np
 
-from showctl.control.safety import _TURN_RIGHT, BarrierFilter, BarrierStep, _pulse, _sample_times
+from showctl.control.safety import _TURN_RIGHT, BarrierFilter, BarrierStep, _sample_times
 from showctl.geometry import close_pairs
 from showctl.kernel._jit import njit
 from showctl.kernel.pairs import cell_pairs
@@ -253,13 +253,15 @@ class CompiledBarrierFilter(BarrierFilter):
     the same commands, statistics and state (tests hold them to 1e-9)."""
 
     def _plans(self, v3: np.ndarray, starts: tuple[float, float, float], theta: np.ndarray,
-               dt: float) -> tuple[np.ndarray, ...]:
+               dt: float, pulses: list[tuple[float, float]]) -> tuple[np.ndarray, ...]:
         """The reference's ``_plan`` for the three candidates (velocities to cancel ``v3``
         ``(3, N, 3)`` from ``starts``) up to its paths: ``(r0, tab1, tab2, inv, ab, rem / dt,
         d, first)``. Its ``(S, N)`` ramp responses ``r(theta - t1)``, ``r(theta - t1 - dt)``
         depend on the drone only through its number of full braking ticks: they come as
-        ``(3, K, S)`` tables (numpy's ``ramp_response`` on the same arguments, once per number,
-        in one call) and ``inv`` ``(3, N)`` the drones' rows."""
+        ``(3, K, S)`` tables (numpy's ``ramp_response`` on the same arguments, once per number
+        that occurs, shared by plans with the same start) and ``inv`` ``(3, N)`` the drones'
+        rows. Last, ``pulse`` ``(len(pulses), S)``: :func:`showctl.control.safety._pulse` of
+        each ``(start, length)``; every ramp response of the tick in one numpy call."""
         p = self.params
         tau = p.response.lag_s
         n = v3.shape[1]
@@ -274,33 +276,49 @@ class CompiledBarrierFilter(BarrierFilter):
                              float(p.max_vertical_accel_m_s2), d[c], ab[c], nfull[c],
                              remdt[c], first[c])
         ns = theta.shape[0]
-        lo_k = float(nfull.min(initial=0.0))
-        span = float(nfull.max(initial=0.0)) - lo_k + 1.0
-        if math.isfinite(span) and span <= 4096.0:  # every number of ticks from lo_k on
-            ks = [lo_k + np.arange(int(span), dtype=float)] * 3
-            inv = (nfull - lo_k).astype(np.int64)
-        else:  # the distinct numbers only
-            found = [np.unique(nfull[c], return_inverse=True) for c in range(3)]
-            ks = [f[0] for f in found]
-            inv = np.stack([f[1].reshape(-1) for f in found]).astype(np.int64)
+        inv = np.empty((3, n), dtype=np.int64)
+        groups = [[c for c in range(3) if starts[c] == st] for st in dict.fromkeys(starts)]
+        ks = []
+        for g in groups:  # plans with the same start share their tables
+            nf = nfull[g].reshape(-1)
+            lo_k = float(nf.min(initial=0.0))
+            span = float(nf.max(initial=0.0)) - lo_k + 1.0
+            if math.isfinite(span) and span <= 1e6:  # the numbers that occur, in order
+                at = (nf - lo_k).astype(np.int64)
+                used = np.zeros(int(span), dtype=bool)
+                used[at] = True
+                row = np.cumsum(used) - 1
+                k = lo_k + np.flatnonzero(used).astype(float)
+                rows = row[at]
+            else:
+                k, rows = np.unique(nf, return_inverse=True)
+            inv[g] = np.asarray(rows, dtype=np.int64).reshape(len(g), n)
+            ks.append(k)
         th = theta[None, :]
-        args = []
-        for c in range(3):
-            x1 = th - (starts[c] + ks[c] * dt)[:, None]  # th - t1, as the reference
-            args += [theta - starts[c], x1, x1 - dt]  # (th - t1) - dt
-        val = ramp_response(np.concatenate([x.reshape(-1) for x in args]), tau)
+        args = [theta - st for st in starts]
+        for g, k in zip(groups, ks, strict=True):
+            x1 = th - (starts[g[0]] + k * dt)[:, None]  # th - t1, as the reference
+            args += [x1, x1 - dt]  # and (th - t1) - dt
+        extra = []
+        for st0, ln in pulses:  # _pulse's two ramp responses
+            extra += [theta - st0, theta - st0 - ln]
+        val = ramp_response(np.concatenate([x.reshape(-1) for x in args + extra]), tau)
         kmax = max(len(k) for k in ks)
-        r0 = np.empty((3, ns))
+        r0 = val[:3 * ns].reshape(3, ns)
         tab1 = np.zeros((3, kmax, ns))
         tab2 = np.zeros((3, kmax, ns))
-        at = 0
-        for c in range(3):
-            m = len(ks[c]) * ns
-            r0[c] = val[at:at + ns]
-            tab1[c, :len(ks[c])] = val[at + ns:at + ns + m].reshape(-1, ns)
-            tab2[c, :len(ks[c])] = val[at + ns + m:at + ns + 2 * m].reshape(-1, ns)
-            at += ns + 2 * m
-        return r0, tab1, tab2, inv, ab, remdt, d, first
+        at0 = 3 * ns
+        for g, k in zip(groups, ks, strict=True):
+            m = len(k) * ns
+            t1v = val[at0:at0 + m].reshape(-1, ns)
+            t2v = val[at0 + m:at0 + 2 * m].reshape(-1, ns)
+            for c in g:
+                tab1[c, :len(k)] = t1v
+                tab2[c, :len(k)] = t2v
+            at0 += 2 * m
+        pv = val[at0:].reshape(-1, ns)
+        pulse = pv[0::2] - pv[1::2]
+        return r0, tab1, tab2, inv, ab, remdt, d, first, pulse
 
     def filter(
         self,
@@ -348,19 +366,20 @@ class CompiledBarrierFilter(BarrierFilter):
         step = p.sample_s
         theta = _sample_times(t_end, step, tau)
         ns = len(theta)
-        cols = [np.ones(ns), theta, free_response(theta, tau)]
-        xs = [pos, vel, a0]
-        for m, (s, e) in enumerate(zip(starts, ends, strict=True)):
-            if e > s:
-                cols.append(_pulse(theta, s, e - s, tau))
-                xs.append(pend[-1 - m])
-        base_c = np.stack(cols, axis=1)
-        base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)
-        cand = _pulse(theta, lat, hold, tau)
         u_alt = u_nom @ _TURN_RIGHT
         v3 = np.stack([v_eff + u_nom * hold, v_eff + u_alt * hold, v_eff])
-        r0, tab1, tab2, inv, ab, remdt, d, first = self._plans(
-            v3, (lat + hold, lat + hold, lat), theta, dt)
+        live = [m for m, (s, e) in enumerate(zip(starts, ends, strict=True)) if e > s]
+        r0, tab1, tab2, inv, ab, remdt, d, first, pulse = self._plans(
+            v3, (lat + hold, lat + hold, lat), theta, dt,
+            [(starts[m], ends[m] - starts[m]) for m in live] + [(lat, hold)])
+        cols = [np.ones(ns), theta, free_response(theta, tau)]
+        xs = [pos, vel, a0]
+        for q, m in enumerate(live):
+            cols.append(pulse[q])
+            xs.append(pend[-1 - m])
+        base_c = np.stack(cols, axis=1)
+        base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)
+        cand = pulse[-1]
         u_brk = first[2]
         stale = finite & ~fr
         traj = np.empty((3, n, ns, 3))
