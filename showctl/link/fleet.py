@@ -272,6 +272,7 @@ class Fleet:
         self._note(LinkNote("closed", ", ".join(names) or endpoint, endpoint, reason))
 
     def _reopened(self, net: Network, endpoint: str) -> None:
+        self._last_hb_sent = -np.inf  # a HEARTBEAT at the next poll: the drop may have eaten one
         self._note(LinkNote("reopened", endpoint, endpoint, ""))
 
     def flush_logs(self) -> None:
