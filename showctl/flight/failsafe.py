@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -68,7 +68,8 @@ LAND_ALT_LOW_M = 10.0
 LAND_SPEED_LOW_M_S = {"px4": 0.7, "ardupilot": 0.5}
 """Final descent (PX4 MPC_LAND_SPEED, ArduCopter LAND_SPEED), m/s."""
 GCS_HEARTBEAT_S = 1.0
-"""fly's ground-station HEARTBEAT period: FS_GCS_TIMEOUT must exceed it, s."""
+"""fly's ground-station HEARTBEAT period: FS_GCS_TIMEOUT is three of them (one may be lost
+across a reconnect), s."""
 RTL_MARGIN_M = 0.5
 """The layered return keeps this much more than ``safety.min_distance_m`` (tracking error), m."""
 RTL_CLIMB_MARGIN_M = 1.0
@@ -142,36 +143,19 @@ the one that keeps stacked drones apart (``land`` brings them down onto each oth
 planar show both keep the show's distances."""
 
 
-def _named_action(show: object) -> str | None:
-    """``safety.link_loss.action`` as written in the show file (None: not written)."""
-    raw = getattr(show, "raw", None)
-    if not isinstance(raw, Mapping):
-        return None
-    ll = (raw.get("safety") or {}).get("link_loss") if isinstance(raw.get("safety"), Mapping) \
-        else None
-    if not isinstance(ll, Mapping) or "action" not in ll:
-        return None
-    return str(ll["action"])
-
-
 def policy_of(show: object) -> LinkLossPolicy:
-    """The show's ``safety.link_loss`` (:data:`DEFAULT_ACTION` where the show file names no
-    action: the loader's ``land`` then stands for "not written")."""
+    """The show's ``safety.link_loss`` as a policy (:data:`DEFAULT_ACTION` without one)."""
     spec = getattr(getattr(show, "safety", None), "link_loss", None)
     if spec is None:
         return LinkLossPolicy(action=DEFAULT_ACTION)
     if isinstance(spec, LinkLossPolicy):
         return spec
-    pol = LinkLossPolicy(
+    return LinkLossPolicy(
         action=getattr(spec, "action", DEFAULT_ACTION),
         timeout_s=float(getattr(spec, "timeout_s", 1.0)),
         rtl_base_m=float(getattr(spec, "rtl_base_m", 15.0)),
         rtl_step_m=float(getattr(spec, "rtl_step_m", 3.0)),
     )
-    if pol.action == "land" and _named_action(show) is None:
-        # the loader's default (land) stands for "not written": the show gets DEFAULT_ACTION
-        pol = replace(pol, action=DEFAULT_ACTION)
-    return pol
 
 
 @dataclass(frozen=True)
@@ -219,7 +203,10 @@ def firmware_parameters(
         out = {
             "GUID_TIMEOUT": policy.timeout_s,
             "FS_GCS_ENABLE": 1.0 if rtl else 5.0,
-            "FS_GCS_TIMEOUT": max(policy.timeout_s, 2.0 * GCS_HEARTBEAT_S),
+            # three HEARTBEAT periods, not two: a short TCP drop (0.4 s) and its reconnect can
+            # swallow one of fly's 1 Hz HEARTBEATs, a 2 s gap that two periods would take for a
+            # lost ground station (the GCS failsafe fired on a link that was back)
+            "FS_GCS_TIMEOUT": max(policy.timeout_s, 3.0 * GCS_HEARTBEAT_S),
         }
         if rtl and rtl_altitude_m is not None:
             out |= {"RTL_ALT": float(round(rtl_altitude_m * 100.0)), "RTL_CLIMB_MIN": 0.0,

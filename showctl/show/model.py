@@ -125,10 +125,11 @@ class GeofenceSpec:
 @dataclass(frozen=True)
 class LinkLossSpec:
     """What each vehicle does by itself when the ground station is lost (``safety.link_loss``;
-    see :mod:`showctl.flight.failsafe`): ``land`` where it is or ``rtl`` home at per-vehicle
-    layers (``rtl_base_m`` + ``rtl_step_m`` per rank, m), after ``timeout_s`` without setpoints."""
+    see :mod:`showctl.flight.failsafe`): ``rtl`` (the default) home at per-vehicle layers (on
+    the grid ``rtl_base_m`` + k ``rtl_step_m``, m), or ``land`` where it is, after ``timeout_s``
+    without setpoints."""
 
-    action: Literal["land", "rtl"] = "land"
+    action: Literal["land", "rtl"] = "rtl"
     timeout_s: float = 1.0
     rtl_base_m: float = 15.0
     rtl_step_m: float = 3.0

@@ -316,8 +316,11 @@ class LinkLossModel(_Model):
     """The vehicles' own link-loss failsafe, set by fly before arming."""
 
     action: Literal["land", "rtl"] = Field(
-        default="land", description="when the ground station is lost: land where it is (each "
-        "drone in its own column), or rtl home at per-vehicle heights")
+        default="rtl", description="when the ground station is lost: rtl (the default), the "
+        "layered return: each drone climbs straight up to its own designed height, flies home "
+        "at it, waits over home and lands on its takeoff spot, which keeps stacked drones apart; "
+        "or land where it is (each drone in its own column: stacked drones come down onto each "
+        "other)")
     timeout_s: Annotated[float, Field(ge=0.1, le=30)] = Field(
         default=1.0, description="seconds without setpoints before the vehicle acts, s")
     rtl_base_m: PosFloat = Field(default=15.0, description="rtl: return height of the lowest "
