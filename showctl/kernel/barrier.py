@@ -248,6 +248,95 @@ def dmin_into(traj: np.ndarray, i: np.ndarray, j: np.ndarray, sel: np.ndarray,
         out[q] = m
 
 
+@njit
+def _fallback_into(traj: np.ndarray, i: np.ndarray, j: np.ndarray, p: int, d_bb: np.ndarray,
+                   one: np.ndarray, two: np.ndarray, out: np.ndarray) -> float:
+    """The both-brake chord minimum of pair ``p``, computed once (``d_bb``, NaN: not yet)."""
+    if d_bb[p] != d_bb[p]:
+        one[0] = p
+        dmin_into(traj, i, j, one, two, two, out)
+        d_bb[p] = out[0]
+    return float(d_bb[p])
+
+
+@njit
+def escalate(traj: np.ndarray, i: np.ndarray, j: np.ndarray, level: np.ndarray,
+             fr: np.ndarray, stale: np.ndarray, need: float, tol: float, first_tick: bool
+             ) -> tuple[float, int, int]:
+    """The reference's escalation to the fixed point (nominal -> turned right -> brake), pair
+    by pair in the reference's order of tests: ``level`` ``(N,)`` is set in place; returns
+    ``(smallest predicted distance of the commands sent, unresolved pairs, initial unsafe
+    pairs (first tick only, else 0))``."""
+    n = level.shape[0]
+    npairs = i.shape[0]
+    d_bb = np.full(npairs, np.nan)
+    d_sent = np.full(npairs, np.inf)
+    one = np.zeros(1, dtype=np.int64)
+    two = np.full(1, 2, dtype=np.int64)
+    tmp = np.zeros(1)
+    initial = 0
+    if first_tick:
+        for p in range(npairs):
+            if _fallback_into(traj, i, j, p, d_bb, one, two, tmp) < need:
+                initial += 1
+    for q in range(n):
+        if stale[q]:
+            level[q] = 2
+    todo = np.empty(npairs, dtype=np.int64)
+    nt = 0
+    for p in range(npairs):
+        if not (stale[i[p]] and stale[j[p]]):
+            todo[nt] = p
+            nt += 1
+    li = np.empty(npairs, dtype=np.int64)
+    lj = np.empty(npairs, dtype=np.int64)
+    dd = np.empty(npairs)
+    new = np.zeros(n, dtype=np.bool_)
+    for _ in range(2 * n + 2):
+        if nt == 0:
+            break
+        for q in range(nt):
+            li[q] = level[i[todo[q]]]
+            lj[q] = level[j[todo[q]]]
+        dmin_into(traj, i, j, todo[:nt], li[:nt], lj[:nt], dd[:nt])
+        new[:] = False
+        for q in range(nt):
+            p = todo[q]
+            d_sent[p] = dd[q]
+            if dd[q] < need - 1e-9:
+                fb = _fallback_into(traj, i, j, p, d_bb, one, two, tmp)
+                thr = fb if fb < need - tol else need
+                if dd[q] < thr - 1e-9:
+                    new[i[p]] = True
+                    new[j[p]] = True
+        anynew = False
+        for q in range(n):
+            new[q] = new[q] and fr[q] and level[q] < 2
+            anynew = anynew or new[q]
+        if not anynew:
+            break
+        for q in range(n):
+            if new[q]:
+                level[q] += 1
+        nt = 0
+        for p in range(npairs):
+            if (new[i[p]] or new[j[p]]) and not (level[i[p]] == 2 and level[j[p]] == 2):
+                todo[nt] = p
+                nt += 1
+    low = math.inf
+    for p in range(npairs):
+        if level[i[p]] == 2 and level[j[p]] == 2:
+            d_sent[p] = _fallback_into(traj, i, j, p, d_bb, one, two, tmp)
+        x = d_sent[p]
+        if x < low or x != x:
+            low = x
+    unresolved = 0
+    for p in range(npairs):
+        if d_bb[p] == d_bb[p] and d_bb[p] < need - tol:
+            unresolved += 1
+    return low, unresolved, initial
+
+
 class CompiledBarrierFilter(BarrierFilter):
     """:class:`showctl.control.safety.BarrierFilter` with its paths and pair test compiled;
     the same commands, statistics and state (tests hold them to 1e-9)."""
@@ -407,57 +496,11 @@ class CompiledBarrierFilter(BarrierFilter):
         i, j = ((np.ascontiguousarray(pairs[:, 0], dtype=np.int64),
                  np.ascontiguousarray(pairs[:, 1], dtype=np.int64)) if len(pairs)
                 else (np.zeros(0, np.int64), np.zeros(0, np.int64)))
-        npairs = len(pairs)
-
-        def dmin(sel: np.ndarray, li: np.ndarray, lj: np.ndarray) -> np.ndarray:
-            out = np.empty(len(sel))
-            dmin_into(traj, i, j, sel.astype(np.int64), li.astype(np.int64),
-                      lj.astype(np.int64), out)
-            return out
-
-        d_bb = np.full(npairs, np.nan)
         tol = 0.0 if self.ticks == 0 else 2.0 * chord_err
-
-        def fallback(sel: np.ndarray) -> np.ndarray:
-            miss = sel[np.isnan(d_bb[sel])]
-            if len(miss):
-                two = np.full(len(miss), 2, dtype=np.intp)
-                d_bb[miss] = dmin(miss, two, two)
-            out: np.ndarray = d_bb[sel]
-            return out
-
+        dmin_sent, unresolved, initial = escalate(traj, i, j, level, fr, stale, need, tol,
+                                                  self.ticks == 0)
         if self.ticks == 0:
-            self.initial_unsafe_pairs = int(np.count_nonzero(
-                fallback(np.arange(npairs)) < need))
-        allp = np.arange(npairs)
-        fixed = stale
-        level[stale] = 2
-        todo = allp[~(fixed[i] & fixed[j])] if npairs else allp
-        d_sent = np.full(npairs, math.inf)
-        for _ in range(2 * n + 2):
-            if not len(todo):
-                break
-            dd = dmin(todo, level[i[todo]], level[j[todo]])
-            d_sent[todo] = dd
-            fail = dd < need - 1e-9
-            bad = todo[fail]
-            if len(bad):
-                fb = fallback(bad)
-                thr = np.where(fb < need - tol, fb, need)
-                bad = bad[dd[fail] < thr - 1e-9]
-            new = np.zeros(n, dtype=bool)
-            new[i[bad]] = True
-            new[j[bad]] = True
-            new &= fr & (level < 2)
-            if not new.any():
-                break
-            level[new] += 1
-            touched = new[i] | new[j]
-            todo = allp[touched & ~((level[i] == 2) & (level[j] == 2))]
-        both = allp[(level[i] == 2) & (level[j] == 2)]
-        d_sent[both] = fallback(both)
-        known_d = d_bb[~np.isnan(d_bb)]
-        unresolved = int(np.count_nonzero(known_d < need - tol))
+            self.initial_unsafe_pairs = initial
         brake = (level == 2) & fr
         turned = (level == 1) & fr
         out = np.where(brake[:, None], u_brk, np.where(turned[:, None], u_alt, u_nom))
@@ -477,7 +520,6 @@ class CompiledBarrierFilter(BarrierFilter):
         if self._f > 0.0:
             gp, gv, ga = advance(gp, gv, ga, old, self._f, tau)
         self._ghost = advance(gp, gv, ga, cur, dt - self._f, tau)
-        dmin_sent = float(d_sent.min(initial=math.inf))
         self.ticks += 1
         self.braking_drone_ticks += int(brake.sum())
         self.unresolved_pair_ticks += unresolved
