@@ -63,14 +63,6 @@ BIAS_TAU_S = 0.2
 estimated velocity, and where that estimate drifts from the rate of its reported position (PX4
 SIH's estimator walk, recorded) the streamed velocity adds the difference, so the vehicle's true
 velocity is the commanded one."""
-TRIM_MAX_SPEED_M_S = 0.2
-"""The trim integrates only while the commanded speed has stayed below this, m/s ..."""
-TRIM_QUIET_S = 1.0
-"""... for this long, s; otherwise it decays with its own integral time (conditional
-integration). The trim is for the offset a vehicle settles at while holding (PX4's ``b / kp``);
-integrated during a transition it stores the lag model's transient error and releases it as an
-overshoot after the stop (measured on the 25-drone grid show: 1.05 m final formation error with
-an always-on trim, 0.5 m with this gate, the estimator walk switched off or not)."""
 MAX_STEP_S = 0.5
 """A tick's step is the show time since the last one, at most this (a stalled loop does not
 integrate the commanded state over the stall in one step), s."""
@@ -192,11 +184,7 @@ class CommandedState:
     trim_tau_s
         ``(N,)`` (or one) integral time of the trim, s (0: none; the autopilot's
         ``position_trim_s``): the streamed position is corrected by the integral of the mismatch,
-        so a vehicle that settles off its setpoint is brought onto the commanded state. It
-        integrates only while the commanded state holds (slower than ``trim_max_speed_m_s`` for
-        ``trim_quiet_s``) and decays with the same time while it moves.
-    trim_max_speed_m_s, trim_quiet_s
-        See :data:`TRIM_MAX_SPEED_M_S` and :data:`TRIM_QUIET_S`.
+        so a vehicle that settles off its setpoint is brought onto the commanded state.
     bias_tau_s
         Low-pass time constant of the velocity-estimate bias estimate, s (0: none).
     resync_m, resync_to_m
@@ -230,8 +218,6 @@ class CommandedState:
         mismatch_tau_s: float = MISMATCH_TAU_S,
         trim_tau_s: float | FloatArray = 0.0,
         bias_tau_s: float = BIAS_TAU_S,
-        trim_max_speed_m_s: float = TRIM_MAX_SPEED_M_S,
-        trim_quiet_s: float = TRIM_QUIET_S,
     ) -> None:
         if not 0.0 <= resync_to_m < resync_m:
             raise ValueError(f"expected 0 <= resync_to_m < resync_m, got {resync_to_m}, "
@@ -264,10 +250,6 @@ class CommandedState:
         self.trim_tau_s = np.broadcast_to(np.asarray(trim_tau_s, dtype=float), (self.n,)).copy()
         self.trim_m = np.zeros((self.n, 3))
         """``(N, 3)`` the trim added to the streamed position (``|trim| <= resync_to_m``), m."""
-        self.trim_max_speed_m_s = float(trim_max_speed_m_s)
-        self.trim_quiet_s = float(trim_quiet_s)
-        self.quiet_s = np.zeros(self.n)
-        """``(N,)`` how long each commanded speed has stayed below ``trim_max_speed_m_s``, s."""
         self.resyncs = np.zeros(self.n, dtype=np.int64)
         self.max_mismatch_m = 0.0
         depth = int(self.delay_ticks.max(initial=0)) + 3
@@ -354,13 +336,7 @@ class CommandedState:
         k = 1.0 - math.exp(-dt / self.mismatch_tau_s) if self.mismatch_tau_s > 0 else 1.0
         fm = self.filtered_mismatch_m
         self.filtered_mismatch_m = np.where(act[:, None], fm + (gap - fm) * k, 0.0)
-        slow = np.linalg.norm(self.vel_m_s, axis=1) < self.trim_max_speed_m_s
-        self.quiet_s = np.where(act & slow, self.quiet_s + dt, 0.0)
-        on = (self.trim_tau_s > 0) & (self.quiet_s >= self.trim_quiet_s)
-        moving = act & (self.trim_tau_s > 0) & ~on
-        if moving.any():  # released while moving: it must not carry a transient into a hold
-            tau = self.trim_tau_s[moving]
-            self.trim_m[moving] *= np.exp(-dt / tau)[:, None]
+        on = self.trim_tau_s > 0
         if on.any():  # integral of the mismatch, bounded (a stuck vehicle re-syncs)
             rate = np.where(on, dt / np.where(on, self.trim_tau_s, 1.0), 0.0)
             trim = self.trim_m - gap * rate[:, None]

@@ -256,39 +256,13 @@ def test_a_wrong_lag_model_still_tracks_within_half_a_metre(true_lag_s, model_la
 
 def test_a_vehicle_settling_off_its_setpoint_is_trimmed_onto_it():
     # PX4's velocity-estimate bias leaves the vehicle b / kp behind its setpoint (0.2 m for a
-    # 0.25 m/s bias): the ground's trim, not the vehicle, removes it. It integrates only while
-    # holding, so after the last transition it and the law's mismatch path share the offset
-    # for a while (0.055 m left 6 s after the stop; 0.0001 m with no trim on this ideal vehicle)
+    # 0.25 m/s bias): the ground's trim, not the vehicle, removes it
     off = np.array([[0.2, 0.0, 0.0], [-0.2, 0.1, 0.0], [0.0, -0.2, 0.0]])
     worst, final, cs = _fly_lagged(DATA / "trace_line_3_complete.yaml", 0.55, 0.55, offset_m=off,
                                    trim_s=1.0)
-    assert final < 0.08
+    assert final < 0.02
     assert np.allclose(cs.trim_m, -off, atol=0.02)
     assert worst < 0.3
-
-
-def test_the_trim_integrates_only_while_the_commanded_state_holds():
-    cs = CommandedState(1, LIMITS, np.array([0.5]), 0.05, trim_tau_s=1.0)
-    on = np.array([True])
-    z = np.zeros((1, 3))
-    off = np.array([[0.3, 0.0, 0.0]])  # the vehicle sits 0.3 m east of where it was sent
-    cs.sync(z, z, on)
-    for _ in range(10):  # holding, but not yet for TRIM_QUIET_S: no trim
-        cs.sync(cs.model()[0] + off, z, on)
-        cs.advance(z, z, z, np.zeros(3))
-        cs.lead(z)
-    assert not cs.trim_m.any()
-    for _ in range(60):
-        cs.sync(cs.model()[0] + off, z, on)
-        cs.advance(z, z, z, np.zeros(3))
-        cs.lead(z)
-    trimmed = float(cs.trim_m[0, 0])
-    assert trimmed < -0.1
-    cs.vel_m_s[:] = [[1.0, 0.0, 0.0]]  # moving: the trim decays with its integral time
-    for _ in range(20):
-        cs.sync(cs.model()[0] + off, np.array([[1.0, 0, 0]]), on)
-        cs.vel_m_s[:] = [[1.0, 0.0, 0.0]]
-    assert cs.trim_m[0, 0] == pytest.approx(trimmed * np.exp(-1.0), rel=1e-6)
 
 
 def test_the_bias_estimate_uses_the_sample_times():
