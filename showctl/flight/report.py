@@ -363,6 +363,25 @@ class StatusMonitor:
         )
 
 
+def positions_at_rows(log: FlyLog, stale_s: float) -> FloatArray:
+    """``(T, N, 3)`` each logged position predicted to its row's time, show frame ENU, m.
+
+    Constant velocity over ``position_age_s``: a fresh sample (age at most ``stale_s``) is logged
+    as received, a stale one already predicted by its age beyond ``stale_s`` (fly's backend), so
+    each is carried forward by ``min(age, stale_s)``. Under loss two drones' latest samples are
+    of different instants; a raw pair of them reads a pass that never happened (0.93 m against a
+    true 1.17 m at 20 % loss), so the pair figures (closest pass, pairs below rho_min) compare the
+    drones at the same instant.
+    """
+    pos = log.columns("pos_e_m", "pos_n_m", "pos_u_m")
+    vel = log.columns("vel_e_m_s", "vel_n_m_s", "vel_u_m_s")
+    age = log.column("position_age_s")
+    with np.errstate(invalid="ignore"):
+        dt = np.minimum(np.where(np.isfinite(age), age, 0.0), stale_s)[:, :, None]
+        out: FloatArray = np.where(np.isfinite(vel), pos + vel * dt, pos)
+    return out
+
+
 def track_figures(
     log: FlyLog,
     *,
@@ -377,6 +396,7 @@ def track_figures(
     ref = log.columns("ref_e_m", "ref_n_m", "ref_u_m")
     fresh = log.column("position_age_s") <= stale_s
     e = tracking_errors(pos, ref, fresh, anchored=anchored)
+    now = positions_at_rows(log, stale_s)
     with np.errstate(all="ignore"):
         per = [None if not np.isfinite(x) else float(x) for x in np.nanmax(e, axis=0)]
     dev = pos[-1] - ref[-1]
@@ -388,10 +408,10 @@ def track_figures(
     best: float | None = None
     pairs: set[tuple[int, int]] = set()
     for k in range(pos.shape[0]):
-        closest = min_pair_distance(pos[k], fresh[k])
+        closest = min_pair_distance(now[k], fresh[k])
         if closest is not None and (best is None or closest.distance_m < best):
             best = closest.distance_m
-        for a, b in close_pairs(pos[k], rho_min_m, fresh[k]).tolist():
+        for a, b in close_pairs(now[k], rho_min_m, fresh[k]).tolist():
             pairs.add((a, b))
     cmd = log.columns("cmd_pos_e_m", "cmd_pos_n_m", "cmd_pos_u_m")
     gap = np.linalg.norm(pos - cmd, axis=2)

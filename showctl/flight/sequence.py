@@ -86,6 +86,7 @@ from showctl.flight.report import (
     LoopFigures,
     StatusMonitor,
     VehicleRow,
+    positions_at_rows,
     predicted_figures,
     track_figures,
 )
@@ -1287,7 +1288,7 @@ class Flight:
             in_show = self.log.column("phase") == int(Phase.SHOW)
             with np.errstate(invalid="ignore"):
                 age_max = np.where(in_show, age, 0.0).max(axis=0)
-            pos = self.log.columns("pos_e_m", "pos_n_m", "pos_u_m")
+            pos = positions_at_rows(self.log, self.cfg.stale_s)  # the drones at one instant
             fresh = age <= self.cfg.stale_s
             radius = max(float(self.show.safety.min_distance_m), self.rho_min)
             closest, partner = closest_passes(pos, fresh, radius)
