@@ -1,5 +1,5 @@
-"""The barrier safety filter of :mod:`showctl.control.safety`, its predicted paths and pair test
-compiled.
+"""The barrier safety filter of :mod:`showctl.control.safety`, its predicted paths, pair test
+and escalation compiled.
 
 :class:`CompiledBarrierFilter` is a :class:`showctl.control.safety.BarrierFilter` whose
 :meth:`~CompiledBarrierFilter.filter` builds the three candidate paths of every drone
@@ -19,12 +19,13 @@ safety boundary and a rounding difference there would change a decision:
   the reference's order; the sums of three squares (numpy's ``@ ones(3)``) left to right;
 * the candidate pairs are the reference's set, the pairs whose boxes are closer than ``need``:
   found on a cell grid among the box centres within the radius of the reference's KD-tree
-  query (:func:`box_pairs`; the KD-tree itself when the grid would be too sparse), and the
-  escalation to the fixed point is the reference's loop.
+  query (:func:`box_pairs`; the KD-tree itself when the grid would be too sparse);
+* the escalation to the fixed point (:func:`escalate`) makes the reference's tests, pair by
+  pair, with the reference's thresholds.
 
 The code outside the compiled parts is the reference's ``filter`` (the inputs, the commands in
-flight, the lag's state, the ghost of the prediction by telemetry age, the escalation, the
-statistics), repeated here because it is one method there; a change to it in
+flight, the lag's state, the ghost of the prediction by telemetry age, the statistics),
+repeated here because it is one method there; a change to it in
 :mod:`showctl.control.safety` must be made here too (the lockstep tests catch a difference).
 Layout: the paths are ``(3, N, S, 3)`` (a drone's samples contiguous for the pair test), not
 the reference's ``(3, S, N, 3)``.
