@@ -47,8 +47,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import numpy.typing as npt
-
-from showctl.geometry import min_pair_distance
+from scipy.spatial import cKDTree
 
 if TYPE_CHECKING:  # the gate imports preflight, which imports this module's forecast
     from showctl.flight.gate import FleetParams
@@ -412,29 +411,78 @@ def _rtl_paths(
     return np.asarray(out, dtype=np.float64).reshape(len(out), b, 3), arrived
 
 
+PAIR_BLOCK_STEPS = 4
+""":func:`_pair_minimum` bounds the motion over blocks of this many steps."""
+
+
 def _pair_minimum(q: FloatArray) -> tuple[float, int, int, int]:
-    """The closest pair over ``(S, N, 3)``: ``(distance, step, i, j)`` (0-based)."""
+    """The closest pair over ``(S, N, 3)``: ``(distance, step, i, j)`` (0-based; of equal
+    closest pairs the first by step, then ``i``, then ``j``), as :func:`_pair_minimum_all`
+    finds it, without measuring every pair at every step.
+
+    The steps in blocks of :data:`PAIR_BLOCK_STEPS`; ``m_i`` how far drone ``i`` gets from
+    where it is at its block's first step. A KD-tree over every block's first positions (each
+    block lifted into its own slab along a fourth axis, the slabs further apart than any
+    block's extent, so only pairs of one block are near) gives ``U``, the smallest distance at
+    those steps, an upper bound of the minimum; a pair further apart than ``U + m_i + m_j`` at
+    its block's first step is further than ``U`` at every step of the block, so only the pairs
+    the tree finds within that radius are measured, at every step of their block, as the
+    all-pairs computation measures them: the same minimum, pair and step.
+    """
     s_n, n = q.shape[0], q.shape[1]
     if n < 2 or s_n == 0:
         return math.inf, 0, 0, 0
-    if n <= 200:
-        iu, ju = np.triu_indices(n, 1)
-        best = (math.inf, 0, 0, 0)
-        chunk = max(1, 2_000_000 // len(iu))
-        for s0 in range(0, s_n, chunk):
-            part = q[s0:s0 + chunk]
-            diff = part[:, iu] - part[:, ju]
-            d2 = np.einsum("spk,spk->sp", diff, diff)
-            k = int(np.argmin(d2))
-            s, p = divmod(k, len(iu))
-            if d2[s, p] < best[0] ** 2:
-                best = (math.sqrt(float(d2[s, p])), s0 + s, int(iu[p]), int(ju[p]))
-        return best
+    q = np.asarray(q, dtype=np.float64)
+    if not np.all(np.isfinite(q)):
+        return _pair_minimum_all(q)
+    b_n = PAIR_BLOCK_STEPS
+    nb = -(-s_n // b_n)
+    if nb * b_n > s_n:  # pad with the last step (a repeat never wins a tie: it comes later)
+        q = np.concatenate([q, np.repeat(q[-1:], nb * b_n - s_n, axis=0)], axis=0)
+    qb = q.reshape(nb, b_n, n, 3)
+    first = qb[:, 0]  # (nb, N, 3)
+    m = np.sqrt(np.max(np.einsum("bsnk,bsnk->bsn", qb - first[:, None], qb - first[:, None]),
+                       axis=1))  # (nb, N)
+    lo = first.reshape(-1, 3).min(axis=0)
+    slab = 2.0 * float(np.max(first.reshape(-1, 3).max(axis=0) - lo)) \
+        + 4.0 * float(np.max(m)) + 1.0
+    pts = np.concatenate([first.reshape(-1, 3) - lo,
+                          np.repeat(np.arange(nb, dtype=np.float64) * slab, n)[:, None]], axis=1)
+    tree = cKDTree(pts, balanced_tree=False, compact_nodes=False)
+    u = float(np.min(tree.query(pts, k=2)[0][:, 1]))
+    u = u * (1.0 + 1e-9) + 1e-12
+    pairs = tree.query_pairs(u + 2.0 * float(np.max(m)), output_type="ndarray")
+    a, b = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
+    blk, i, j = a // n, a % n, b % n
+    keep = (b // n == blk)
+    blk, i, j = blk[keep], i[keep], j[keep]
+    f = first[blk, i] - first[blk, j]
+    near = np.sqrt(np.einsum("pk,pk->p", f, f)) <= u + m[blk, i] + m[blk, j]
+    blk, i, j = blk[near], i[near], j[near]
+    diff = qb[blk, :, i] - qb[blk, :, j]  # (C, B, 3)
+    d2 = np.einsum("cbk,cbk->cb", diff, diff)
+    c, t = np.nonzero(d2 == d2.min())
+    step = blk[c] * b_n + t
+    k = np.lexsort((j[c], i[c], step))[0]
+    return math.sqrt(float(d2[c[k], t[k]])), int(step[k]), int(i[c[k]]), int(j[c[k]])
+
+
+def _pair_minimum_all(q: FloatArray) -> tuple[float, int, int, int]:
+    """:func:`_pair_minimum` by every pair of every step (the reference; non-finite input)."""
+    s_n, n = q.shape[0], q.shape[1]
+    if n < 2 or s_n == 0:
+        return math.inf, 0, 0, 0
+    iu, ju = np.triu_indices(n, 1)
     best = (math.inf, 0, 0, 0)
-    for s in range(s_n):
-        pd = min_pair_distance(q[s])
-        if pd is not None and pd.distance_m < best[0]:
-            best = (pd.distance_m, s, pd.i, pd.j)
+    chunk = max(1, 2_000_000 // len(iu))
+    for s0 in range(0, s_n, chunk):
+        part = q[s0:s0 + chunk]
+        diff = part[:, iu] - part[:, ju]
+        d2 = np.einsum("spk,spk->sp", diff, diff)
+        k = int(np.argmin(d2))
+        s, p = divmod(k, len(iu))
+        if d2[s, p] < best[0] ** 2:
+            best = (math.sqrt(float(d2[s, p])), s0 + s, int(iu[p]), int(ju[p]))
     return best
 
 

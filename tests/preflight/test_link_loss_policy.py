@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import pytest
@@ -27,6 +28,9 @@ from showctl.preflight.live import (
 )
 from showctl.show import load_show
 
+if TYPE_CHECKING:
+    from showctl.flight.gate import FleetParams
+
 ROOT = Path(__file__).resolve().parents[2]
 TRIANGLE = ROOT / "shows" / "paper_triangle.yaml"
 SHOWCASE = ROOT / "shows" / "showcase_25.yaml"
@@ -37,7 +41,7 @@ def test_policy_parameters_per_firmware():
     assert firmware_parameters("px4", land) == {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 4.0}
     ap = firmware_parameters("ardupilot", land)
     assert ap["FS_GCS_ENABLE"] == 5.0 and ap["GUID_TIMEOUT"] == 1.0
-    assert ap["FS_GCS_TIMEOUT"] >= 2.0  # above fly's 1 Hz HEARTBEAT period
+    assert ap["FS_GCS_TIMEOUT"] == 3.0  # three 1 Hz HEARTBEATs: one may be lost in a reconnect
     rtl = LinkLossPolicy("rtl")
     assert firmware_parameters("px4", rtl, 18.0, 12.0) == {
         "COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 3.0, "RTL_RETURN_ALT": 18.0,
@@ -67,7 +71,7 @@ def test_failsafe_check_names_what_disagrees():
     assert f.check == "failsafe" and f.drones == (3,) and "COM_OBL_RC_ACT reads 0" in f.message
 
 
-STACK_KW = dict(autopilot="px4", ground_z_m=np.zeros(3), a_max_m_s2=4.0)
+STACK_KW: dict[str, Any] = dict(autopilot="px4", ground_z_m=np.zeros(3), a_max_m_s2=4.0)
 
 
 def _stack() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -186,7 +190,8 @@ class _Params:
 def test_apply_failsafe_sets_each_vehicle_its_own_layer():
     p = _Params()
     plan = RtlPlan(np.array([15.0, 18.0]), 9.0)
-    checks = apply_failsafe(p, [(0, 1), (0, 2)], ["px4", "ardupilot"], ["a", "b"],
+    checks = apply_failsafe(cast("FleetParams", p), [(0, 1), (0, 2)], ["px4", "ardupilot"],
+                            ["a", "b"],
                             replace(LinkLossPolicy(), action="rtl"), plan)
     assert all(c.ok for c in checks)
     assert p.values[(0, 1)]["RTL_RETURN_ALT"] == 15.0
