@@ -331,15 +331,21 @@ class BarrierFilter:
         self.last = None
 
     def _setup(self, dt_s: float) -> None:
+        """The period's derived quantities for ``dt_s`` s. A change of period (a real-time loop
+        hands each tick's own step, never twice the same) keeps what the model knows: the
+        commands in flight (the newest ones) and the ghost's history, so ages stay known and
+        the pending commands keep acting; only the first call starts from nothing."""
         self._dt = float(dt_s)
         self._lat = self.params.response.latency_s
         self._hold = self.params.hold_s(self._dt)
         self._margin = self.params.margin_m + self.params.loss_margin_m(self._dt)
         self._nl, self._f = self.params.response.schedule(self._dt)
         zero = np.zeros((self.n, 3))
+        kept = list(self._sent)  # empty after reset()
         self._sent = deque([zero] * (self._nl + 1), maxlen=self._nl + 1)
+        self._sent.extend(kept)
         depth = math.ceil(self.params.max_age_s / self._dt - 1e-9) + 1
-        self._hist = deque(maxlen=max(1, depth))
+        self._hist = deque(self._hist, maxlen=max(1, depth))
 
     def _predict_by_age(self, pos: np.ndarray, vel: np.ndarray, age: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -199,23 +199,48 @@ def test_a_state_predicted_by_its_age_is_the_state_now() -> None:
     assert filt.last is not None and not (filt.last.braking.any() or filt.last.turned.any())
 
 
+def test_a_period_that_changes_every_tick_keeps_the_model() -> None:
+    """A real-time loop hands the filter each tick's own step, never twice the same (fly: the
+    show time since the last tick). The filter keeps the commands in flight and the ghost's
+    history across the change, so the ages stay known and head-on drones brake (it used to
+    start from nothing at every new period: every age unknown, every drone a stale obstacle,
+    nothing filtered)."""
+    rng = np.random.default_rng(3)
+    pos = np.array([[-12.0, 0.0, 0.0], [12.0, 0.0, 0.0], [0.0, -12.0, 0.5], [0.0, 12.0, 0.5]])
+    vel = -np.sign(pos) * np.array([6.0, 6.0, 0.0])
+    n = len(pos)
+    filt = BarrierFilter(barrier_params(keep_m=1.0, max_accel_m_s2=A_MAX, lag_s=0.5,
+                                        latency_s=0.1), n)
+    out = np.zeros((n, 3))
+    for k in range(60):
+        dt = 0.05 * (1.0 + rng.uniform(-0.05, 0.05))
+        out = filt.filter(pos, vel, np.zeros((n, 3)), dt, age_s=np.full(n, 0.02))
+        assert len(filt._hist) == min(k + 1, filt._hist.maxlen or 0)  # kept across the changes
+        assert filt._sent[-1] is out
+        pos, vel = pos + vel * dt + 0.5 * out * dt * dt, vel + out * dt
+    assert filt.aged_out_drone_ticks == n  # the first tick only: no history yet
+    assert filt.braking_drone_ticks > 0
+
+
 def _swap_on_a_lossy_link(loss: float, ages: bool, dt: float = 0.05) -> tuple[float, Any]:
     show = load_show(SHOWS / "antipodal_12_barrier.yaml")
     resp = VehicleResponse(0.55, 0.1, loss=loss, seed=0)
     ctrl = controller_from_show(show, dt_s=dt, response=resp)
     plant = make_plant(np.asarray(show.initial_enu_m, float), dt_s=dt, response=resp, lossy=True)
+    assert isinstance(plant, LaggedDoubleIntegratorBackend)
+    lossy: LaggedDoubleIntegratorBackend = plant  # (the narrowing, for the class below)
     assert ctrl.safety_filter is not None
     filt = ctrl.safety_filter
 
     class Link:
         def states(self) -> tuple[np.ndarray, np.ndarray]:
             if ages:
-                filt.age_s = plant.age_s
+                filt.age_s = lossy.age_s
             return plant.states()
 
         def send(self, sp: Setpoints) -> None:
             plant.send(sp)
-            q = plant.true_states()[0]
+            q = lossy.true_states()[0]
             d = np.linalg.norm(q[:, None] - q[None], axis=2)
             low[0] = min(low[0], float(d[np.triu_indices(len(q), 1)].min()))
 
@@ -238,18 +263,19 @@ def test_the_lossy_plant_is_seeded_and_its_truth_is_apart_from_what_it_reports()
     runs = []
     for _ in range(2):
         plant = LaggedDoubleIntegratorBackend(p0, dt_s=0.05, response=resp, lossy=True)
-        ages = []
+        ages: list[np.ndarray] = []
         for k in range(40):
             plant.send(Setpoints(np.full((5, 3), 1.0 if k < 20 else -1.0), np.zeros((5, 3))))
             ages.append(plant.age_s.copy())
         runs.append((plant.states()[0].copy(), plant.true_states()[0].copy(), np.array(ages)))
     np.testing.assert_array_equal(runs[0][0], runs[1][0])  # seeded
-    obs, truth, ages = runs[0]
-    assert ages.max() > 0 and not np.array_equal(obs, truth)
-    stale = ages[-1] > 0
+    obs, truth, age_rows = runs[0]
+    assert age_rows.max() > 0 and not np.array_equal(obs, truth)
+    stale = age_rows[-1] > 0
     assert np.array_equal(obs[~stale], truth[~stale])
     # the loss counts only when asked for: the same response without `lossy` is a perfect link
     plain = make_plant(p0, dt_s=0.05, response=resp)
+    assert isinstance(plain, LaggedDoubleIntegratorBackend)
     plain.send(Setpoints(np.ones((5, 3)), np.zeros((5, 3))))
     assert plain.states()[0] is plain.true_states()[0]
 
