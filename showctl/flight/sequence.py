@@ -26,11 +26,12 @@ import gc
 import logging
 import math
 import signal
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -112,6 +113,7 @@ from showctl.vehicle_status import VehicleStatus
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
+_T = TypeVar("_T")
 
 MODE_RETRY_S = 0.5
 """A mode request is repeated at most this often, s."""
@@ -438,6 +440,30 @@ class Flight:
                 return
             self.fleet.poll(min(left, 0.005))
 
+    def _while_polling(self, fn: Callable[[], _T]) -> _T:
+        """``fn()`` in a worker thread while this one keeps the fleet polled (telemetry read,
+        HEARTBEATs sent): the pre-arm simulations take seconds (minutes on a loaded machine),
+        and an unpolled fleet goes stale. ``fn`` must not touch the fleet."""
+        box: dict[str, Any] = {}
+
+        def run() -> None:
+            try:
+                box["value"] = fn()
+            except BaseException as exc:  # handed to the caller's thread
+                box["error"] = exc
+
+        worker = threading.Thread(target=run, name="showctl-pre-arm", daemon=True)
+        worker.start()
+        while worker.is_alive():
+            self.fleet.poll(0.02)
+            if self.abort.level:
+                raise AbortedError("aborted during the preflight checks; nothing was armed")
+        worker.join()
+        if "error" in box:
+            raise box["error"]
+        value: _T = box["value"]
+        return value
+
     def _retry(self) -> CommandRetry:
         return CommandRetry(self.cfg.command_timeout_s, self.cfg.command_retries)
 
@@ -544,10 +570,10 @@ class Flight:
             if params.available:
                 limits = read_fleet_limits(params, self.keys)
                 response = measured_response(params, self.keys, self.dt, self.show)
-        gate = gate_checks(
+        gate = self._while_polling(lambda: gate_checks(
             self.show, limits=limits, response=response, ignore=self.cfg.ignore_checks,
             setpoint=self.cfg.setpoint,  # full-state: the model takes the lag out of the loop
-        )
+        ))
         self.flown_show = gate.show
         av = self.show.controller.avoidance
         self.flown_response = response if av.method == "barrier" and av.enabled else None
@@ -594,7 +620,8 @@ class Flight:
         plan = None
         if self.n <= FORECAST_MAX_DRONES:  # preflight's link_loss check, with the fleet's response
             flavor = vehicles[0].autopilot.name if vehicles else "px4"
-            rep = link_loss_report(self.show, autopilot=flavor, response=response)
+            rep = self._while_polling(
+                lambda: link_loss_report(self.show, autopilot=flavor, response=response))
             plan = rep.forecast.rtl
             info["forecast"] = rep.figures()
             found = rep.finding()
