@@ -152,8 +152,15 @@ def test_barrier_swap_passes_the_gate_and_keeps_rho_min_in_the_truth(flavor):
     emulator's ground truth comes below rho_min."""
     from flyharness import min_true_distance
 
-    run = fly_sitl(BARRIER, flavor=flavor, speedup=3.0)
+    from showctl.flight.sequence import FlyConfig
+
+    # a loss of the ground station mid-swap is past what any firmware policy can keep apart (the
+    # link-loss forecast says so, and fly refuses it): the operator names it to fly anyway
+    run = fly_sitl(BARRIER, flavor=flavor, speedup=3.0,
+                   config=FlyConfig(ignore_checks=("link_loss",)))
     assert run.report is not None and run.report["outcome"] in ("completed", "degraded")
+    assert run.report["ignored_checks"] == ["link_loss"]
+    assert run.report["link_loss"]["finding"]["check"] == "link_loss"  # found, and flown anyway
     assert run.of(ev.ShowStarted) and run.of(ev.GateChecked)
     assert {f["check"] for f in run.report["preflight"]["superseded"]} <= {
         "min_distance", "closing_speed"}
