@@ -359,7 +359,10 @@ class CommandedState:
         v = np.where(live[:, None], self.vel_m_s, 0.0)
         a, _ = saturate(a, v, dt, self.limits)
         if self.filter is not None:
-            a = self.filter.filter(pos_m - lift_m, vel_m_s, a, dt, fresh=live)
+            # the measured velocity less its estimated bias (PX4's estimate walks 0.24-0.28 m/s
+            # off the truth at the median): the filter predicts each drone by its age with it
+            a = self.filter.filter(pos_m - lift_m, vel_m_s - np.nan_to_num(self.bias_m_s), a,
+                                   dt, fresh=live)
         a = np.where(live[:, None], a, 0.0)
         self.pos_m = self.pos_m + v * dt + 0.5 * a * dt * dt
         self.vel_m_s = clip_velocity(v + a * dt, self.limits)

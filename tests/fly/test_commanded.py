@@ -482,3 +482,26 @@ def test_late_ticks_do_not_leave_the_commanded_state_behind_the_show_clock():
     assert late < regular + 0.15, (regular, late)
     # integrating one nominal period per tick instead falls behind the reference
     assert _fly_late_ticks([0.05, 0.15], with_times=False) > late + 0.5
+
+
+def test_the_barrier_on_measured_states_gets_the_velocity_less_its_estimated_bias():
+    """A vehicle reporting 0.3 m/s it does not fly (PX4's estimate walk): the measured-state
+    filter predicts it with the bias taken out, not with the reported velocity."""
+    seen: list[np.ndarray] = []
+
+    class Recording:
+        def filter(self, pos, vel, a, dt, fresh=None):
+            seen.append(np.array(vel))
+            return a
+
+    cs = CommandedState(1, LIMITS, np.array([0.5]), 0.05)
+    cs.filter = Recording()
+    x = np.zeros((1, 3))
+    v = np.array([[0.3, 0.0, 0.0]])  # reported; the position does not move
+    for k in range(200):  # 10 s: the bias estimate settles on the 0.3 m/s
+        cs.sync(x, v, np.array([True]), t_s=0.05 * k)
+        cs.advance(np.zeros((1, 3)), x, v, np.zeros(3))
+        cs.lead(np.zeros((1, 3)))
+    assert np.linalg.norm(cs.bias_m_s[0] - v[0]) < 0.05
+    assert np.linalg.norm(seen[-1][0]) < 0.05  # the filter saw ~0, not the reported 0.3 m/s
+    assert np.linalg.norm(seen[0][0] - v[0]) < 1e-12  # before any estimate: as reported
