@@ -593,11 +593,7 @@ class Flight:
                 + "; ".join(f.message for f in gate.blocking[:10]),
                 tuple(dict.fromkeys(f.check for f in gate.blocking)),
             )
-        # the forecast flies the show as the gate did: full-state takes the lag out of the law's
-        # loop (the vehicles track the commanded state), so it is preflight's flight, and the
-        # return heights set are preflight's; with the lag in, a busy link's measured latency
-        # moved the design (0.1 s: 2.78 m, 0.3 s: 1.26 m against preflight's 3.13 m)
-        self._set_failsafe(params, None if self.cfg.setpoint == msgs.FULL_STATE else response)
+        self._set_failsafe(params, response)
         end = self.fleet.clock() + 0.5  # fresh states after the simulations (the fleet waited)
         while self.fleet.clock() < end:
             self.fleet.poll(0.02)
