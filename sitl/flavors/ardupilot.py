@@ -256,7 +256,8 @@ class ArduPilotFlavor(Flavor):
         emu.text(i, mavc.MAV_SEVERITY_CRITICAL, f"Battery 1 is critical {v:.2f}V used 3000 mAh")
 
     def setpoint_loss(self, emu: Emulator, t: float) -> None:
-        """GUID_TIMEOUT without velocity/acceleration targets: brake and hold, stay GUIDED.
+        """GUID_TIMEOUT: velocity/acceleration targets alone brake and hold; a position target
+        keeps its position with velocity and acceleration zeroed; both stay GUIDED.
         FS_GCS_ENABLE: no HEARTBEAT from the ground station (MAV_GCS_SYSID) for FS_GCS_TIMEOUT
         s, once one was seen, while armed: the action FS_GCS_ENABLE names (on the ground:
         disarm)."""
@@ -267,6 +268,14 @@ class ArduPilotFlavor(Flavor):
         if np.any(tout):
             f.sp_valid[tout] = False
             f.braking[tout] = True
+        # a position target (posvelaccel): after GUID_TIMEOUT the velocity and acceleration
+        # targets are zeroed and the position target stays (Copter's
+        # ModeGuided::posvelaccel_control_run), so the vehicle stops at its last position
+        stale = (guided & ~f.sp_timed & f.sp_valid & f.sp_use_pos.all(axis=1)
+                 & (since > emu.params.column("GUID_TIMEOUT", t)))
+        if np.any(stale):
+            f.sp_vel_enu_m_s[stale] = 0.0
+            f.sp_acc_enu_m_s2[stale] = 0.0
         p = emu.params
         gcs_lost = (f.armed & ~f.gcs_fs & np.isfinite(f.last_gcs_hb_t_s)
                     & (p.column("FS_GCS_ENABLE", t) > 0)
