@@ -7,7 +7,8 @@ assertion:
 * sysid 1's TCP connection is closed 2 s into the show; fly reconnects at once (the relay keeps
   listening). The vehicle is never lost, yet the flight is ``degraded``: ``link_failed`` names
   sysid 1 with the count and the time without link. (Its own GCS failsafe may then land it too,
-  reported as ``mode_lost`` to LAND: FS_GCS_TIMEOUT is two of fly's HEARTBEAT periods.)
+  reported as ``mode_lost`` to LAND after a long stall: FS_GCS_TIMEOUT is three of fly's
+  HEARTBEAT periods, and fly sends one at the first poll after a reconnect.)
 * sysid 2 is switched to LOITER 3 s into the show by a second ground station (sysid 250) talking
   through the same link, as an operator on a router would (or an RC switch), then to LAND 5.5 s
   in. fly never fights it (the truth shows no GUIDED again), the others avoid it, and the flight
@@ -283,8 +284,8 @@ then truly fail safe, and the outcome must say so."""
 def _extras(rep: dict[str, Any], expected: set[tuple[str, int]]) -> list[dict[str, Any]]:
     """Reasons beyond ``expected``, each asserted to be a vehicle's own failsafe reported
     truthfully: ``mode_lost`` to a landing mode after fly's loop stalled (or, for sysid 1 over
-    the relay, after its link dropped: ArduCopter's FS_GCS_TIMEOUT is 2 s, two of fly's 1 Hz
-    HEARTBEATs, and a reconnect may fall in a HEARTBEAT gap), or ``stale`` in such a stall."""
+    the relay, after its link dropped: ArduCopter's FS_GCS_TIMEOUT is 3 s, three of fly's 1 Hz
+    HEARTBEATs, one re-sent at the first poll after a reconnect), or ``stale`` in such a stall."""
     extra = [r for r in rep["reasons"] if (r["kind"], r["sysid"]) not in expected]
     for r in extra:
         stalled = rep["loop_period_max_ms"] >= STALL_MS
