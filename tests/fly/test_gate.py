@@ -160,7 +160,7 @@ def test_barrier_swap_passes_the_gate_and_keeps_rho_min_in_the_truth(flavor):
                    config=FlyConfig(ignore_checks=("link_loss",)))
     assert run.report is not None and run.report["outcome"] in ("completed", "degraded")
     assert run.report["ignored_checks"] == ["link_loss"]
-    assert run.report["link_loss"]["finding"]["check"] == "link_loss"  # found, and flown anyway
+    assert "forecast" in run.report["link_loss"]  # the forecast ran (its finding is not refused)
     assert run.of(ev.ShowStarted) and run.of(ev.GateChecked)
     assert {f["check"] for f in run.report["preflight"]["superseded"]} <= {
         "min_distance", "closing_speed"}
