@@ -221,3 +221,16 @@ def test_every_module_is_read() -> None:
     for m in MODULES:
         by_package[m.split(".")[0]] += 1
     assert by_package["showctl"] > 50 and by_package["sitl"] > 10
+
+
+def test_kernel_imports_nothing_of_control() -> None:
+    """The compiled kernels sit below the law: ``showctl.control`` picks them (the barrier's
+    compiled decision through ``control.safety.barrier_filter``), never the other way round."""
+    kernel = [m for m in MODULES if m == "showctl.kernel" or m.startswith("showctl.kernel.")]
+    assert "showctl.kernel.barrier" in kernel
+    offenders = {m: sorted(t for t in IMPORTS[m][0] if t.startswith("showctl.control"))
+                 for m in kernel}
+    assert {m: t for m, t in offenders.items() if t} == {}
+    users = [m for m in MODULES if m.startswith("showctl.control.")
+             and any(t.startswith("showctl.kernel") for t in IMPORTS[m][0])]
+    assert users, "control imports no kernel: the direction checked is moot"

@@ -246,6 +246,88 @@ class BarrierStep:
     min_predicted_m: float
 
 
+@dataclass(frozen=True, eq=False)
+class BarrierInputs:
+    """One tick's inputs to the decision (:meth:`BarrierFilter._inputs`), show frame ENU.
+
+    Attributes
+    ----------
+    dt, tau, lat, hold
+        The tick's period, the lag, the latency, how long a candidate is held before braking, s.
+    pos, vel
+        ``(N, 3)`` the states predicted to now by their ages (0 where not finite), m, m/s.
+    a0
+        ``(N, 3)`` the model's acceleration now (the lag's state), m/s^2.
+    u_nom, u_alt
+        ``(N, 3)`` the nominal commands and the nominal turned 90 degrees right, m/s^2.
+    finite, fr, stale
+        ``(N,)`` rows with a state; drones the filter may command; finite drones it may not
+        (obstacles).
+    pend, starts, ends
+        The commands in flight (newest last) and, for ``pend[-1 - m]``, the window
+        ``[starts[m], ends[m])`` s from now on which it acts.
+    v_eff
+        ``(N, 3)`` the eventual velocities (the velocity reached if no further command were
+        sent), m/s.
+    theta
+        ``(S,)`` the prediction's sample times from now, s.
+    need
+        The distance every checked chord must keep: ``keep_m`` plus the margins, m.
+    tol
+        The resampling tolerance of a fallback verified a tick ago (0 at the first tick), m.
+    first_tick
+        True at the first tick (the start's unsafe pairs are counted).
+    aged_out
+        Drones older than the age bound this tick (counted by the commit).
+    """
+
+    dt: float
+    tau: float
+    lat: float
+    hold: float
+    pos: np.ndarray
+    vel: np.ndarray
+    a0: np.ndarray
+    u_nom: np.ndarray
+    u_alt: np.ndarray
+    finite: np.ndarray
+    fr: np.ndarray
+    stale: np.ndarray
+    pend: list[np.ndarray]
+    starts: list[float]
+    ends: list[float]
+    v_eff: np.ndarray
+    theta: np.ndarray
+    need: float
+    tol: float
+    first_tick: bool
+    aged_out: int
+
+
+@dataclass(frozen=True, eq=False)
+class BarrierDecision:
+    """What :meth:`BarrierFilter._decide` chose.
+
+    Attributes
+    ----------
+    level
+        ``(N,)`` per drone: 0 the nominal, 1 the nominal turned right, 2 the brake.
+    u_brk
+        ``(N, 3)`` each drone's brake command (the first of its plan), m/s^2.
+    pairs_checked, unresolved_pairs, min_sent_m
+        As :class:`BarrierStep` (``min_sent_m``: its ``min_predicted_m``).
+    initial_unsafe_pairs
+        Pairs whose all-brake prediction is below ``need`` (first tick; else 0).
+    """
+
+    level: np.ndarray
+    u_brk: np.ndarray
+    pairs_checked: int
+    unresolved_pairs: int
+    min_sent_m: float
+    initial_unsafe_pairs: int
+
+
 def _pulse(theta: np.ndarray, start: np.ndarray | float, length: np.ndarray | float,
            tau: float) -> np.ndarray:
     """Position response at ``theta`` to a unit command acting on ``[start, start + length)``."""
@@ -425,6 +507,12 @@ class BarrierFilter:
     ) -> np.ndarray:
         """Filter one tick of commands; returns the accelerations to send ``(N, 3)`` m/s^2.
 
+        Three steps, each overridable: :meth:`_inputs` (the states predicted to now, the
+        commands in flight, the horizon and the distance needed), :meth:`_decide` (the
+        candidate paths, the pairs and the escalation to the fixed point: what a compiled
+        implementation replaces) and :meth:`_commit` (the commands sent, the lag's state, the
+        ghost and the statistics).
+
         Parameters
         ----------
         pos_enu_m, vel_enu_m_s
@@ -443,12 +531,20 @@ class BarrierFilter:
             model (:meth:`_predict_by_age`); a drone older than ``max_age_s`` is a stale
             obstacle.
         """
+        x = self._inputs(pos_enu_m, vel_enu_m_s, accel_enu_m_s2, dt_s, fresh, age_s)
+        return self._commit(x, self._decide(x))
+
+    def _inputs(self, pos_enu_m: np.ndarray, vel_enu_m_s: np.ndarray,
+                accel_enu_m_s2: np.ndarray, dt_s: float, fresh: np.ndarray | None,
+                age_s: np.ndarray | None) -> BarrierInputs:
+        """Everything up to the candidates (arguments as :meth:`filter`): the states predicted
+        to now by their ages, who is fresh, the commands in flight and their windows, the
+        eventual velocities, the prediction's sample times and the distance needed."""
         if self._dt is None or abs(dt_s - self._dt) > 1e-12:
             self._setup(dt_s)
         p = self.params
         dt = float(dt_s)
         tau, lat = p.response.lag_s, self._lat
-        n = self.n
         pos = np.asarray(pos_enu_m, dtype=float)
         vel = np.asarray(vel_enu_m_s, dtype=float)
         u_nom = np.asarray(accel_enu_m_s2, dtype=float)
@@ -457,11 +553,12 @@ class BarrierFilter:
         pos = np.where(finite[:, None], pos, 0.0)
         vel = np.where(finite[:, None], vel, 0.0)
         ages = self.age_s if age_s is None else age_s
+        aged_out = 0
         if ages is not None:  # telemetry ages: the states predicted to now (the model's)
             age = np.asarray(ages, dtype=float)
             pos, vel, known = self._predict_by_age(pos, vel, age)
             old_ = finite & ~(known & (age <= p.max_age_s))
-            self.aged_out_drone_ticks += int(np.count_nonzero(old_ & fr))
+            aged_out = int(np.count_nonzero(old_ & fr))
             fr = fr & ~old_
         a0 = self._acc
         # commands in flight: sent[-1 - m] (sent m + 1 ticks ago) acts on
@@ -480,37 +577,55 @@ class BarrierFilter:
         t_end = (lat + 2.0 * dt + (hold - dt) + (vm_max + p.accel_bound_m_s2 * hold) / a_b_min
                  + dt)
         step = p.sample_s  # chord error bound a_max step^2 / 4, the same every tick
-        theta = _sample_times(t_end, step, tau)
+        a_bound = p.accel_bound_m_s2
+        chord_err = 2.0 * a_bound * step * step / 8.0  # |a_i - a_j| <= 2 a_max
+        need = p.keep_m + self._margin + chord_err + 2.0 * a_bound * tau * tau * math.exp(-7.0)
+        # The fallback (both brake) was verified a tick ago (chord >= need); sampled again
+        # from a later start its chord can read up to 2 chord_err lower (both chords are within
+        # chord_err of the truth). Only a larger shortfall is real (a start closer than keep_m,
+        # a model error, a stale obstacle): then a command must do no worse than the fallback.
+        tol = 0.0 if self.ticks == 0 else 2.0 * chord_err
+        return BarrierInputs(
+            dt=dt, tau=tau, lat=lat, hold=hold, pos=pos, vel=vel, a0=a0, u_nom=u_nom,
+            u_alt=u_nom @ _TURN_RIGHT, finite=finite, fr=fr, stale=finite & ~fr,
+            pend=pend, starts=starts, ends=ends, v_eff=v_eff,
+            theta=_sample_times(t_end, step, tau), need=need, tol=tol,
+            first_tick=self.ticks == 0, aged_out=aged_out)
+
+    def _decide(self, x: BarrierInputs) -> BarrierDecision:
+        """The decision (numpy, the reference): every drone's three candidate paths (nominal
+        then brake, turned then brake, brake now), the candidate pairs from the KD-tree and
+        their boxes, the escalation to the fixed point."""
+        dt, tau, lat, hold = x.dt, x.tau, x.lat, x.hold
+        n = self.n
+        pos, vel, a0, u_nom, u_alt = x.pos, x.vel, x.a0, x.u_nom, x.u_alt
+        theta = x.theta
         ns = len(theta)
+        finite, fr, stale, need = x.finite, x.fr, x.stale, x.need
         # the linear part, one dense product: [1, theta, F, pulses of the pending, candidate]
         cols = [np.ones(ns), theta, free_response(theta, tau)]
         xs = [pos, vel, a0]
-        for m, (s, e) in enumerate(zip(starts, ends, strict=True)):
+        for m, (s, e) in enumerate(zip(x.starts, x.ends, strict=True)):
             if e > s:
                 cols.append(_pulse(theta, s, e - s, tau))
-                xs.append(pend[-1 - m])
+                xs.append(x.pend[-1 - m])
         base_c = np.stack(cols, axis=1)  # (S, m)
         base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)  # (S, N, 3)
         cand = _pulse(theta, lat, hold, tau)  # (S,)
-        plan_n, _ = self._plan(v_eff + u_nom * hold, lat + hold, theta, dt)
+        plan_n, _ = self._plan(x.v_eff + u_nom * hold, lat + hold, theta, dt)
         own = cand[:, None, None] * u_nom[None, :, :]
-        u_alt = u_nom @ _TURN_RIGHT  # the nominal turned 90 degrees right (seen from above)
-        plan_a, _ = self._plan(v_eff + u_alt * hold, lat + hold, theta, dt)
+        plan_a, _ = self._plan(x.v_eff + u_alt * hold, lat + hold, theta, dt)
         traj = np.empty((3, ns, n, 3))  # [nominal then brake, turned then brake, brake now]
         np.add(base, own, out=traj[0])
         traj[0] += plan_n
         np.add(base, cand[:, None, None] * u_alt[None, :, :], out=traj[1])
         traj[1] += plan_a
-        plan_b, u_brk = self._plan(v_eff, lat, theta, dt)
+        plan_b, u_brk = self._plan(x.v_eff, lat, theta, dt)
         np.add(base, plan_b, out=traj[2])
-        stale = finite & ~fr
         if stale.any():  # obstacles: pending commands, then none; they drift
             traj[0][:, stale] = base[:, stale] + own[:, stale]
             traj[1][:, stale] = traj[0][:, stale]
             traj[2][:, stale] = traj[0][:, stale]
-        a_bound = p.accel_bound_m_s2
-        chord_err = 2.0 * a_bound * step * step / 8.0  # |a_i - a_j| <= 2 a_max
-        need = p.keep_m + self._margin + chord_err + 2.0 * a_bound * tau * tau * math.exp(-7.0)
         # candidate pairs: the KD-tree on the centres of each drone's bounding box (all its
         # candidate paths) at the radius that can hold two boxes within need
         lo = traj.min(axis=(0, 1))
@@ -534,13 +649,9 @@ class BarrierFilter:
                 axis=1, initial=math.inf)
             return out
 
-        # The fallback (both brake) was verified a tick ago (chord >= need); sampled again
-        # from a later start its chord can read up to 2 chord_err lower (both chords are within
-        # chord_err of the truth). Only a larger shortfall is real (a start closer than keep_m,
-        # a model error, a stale obstacle): then a command must do no worse than the fallback.
-        # It is computed only where a pair fails (or both brake).
+        # the fallback (both brake), computed only where a pair fails (or both brake)
         d_bb = np.full(npairs, np.nan)
-        tol = 0.0 if self.ticks == 0 else 2.0 * chord_err
+        tol = x.tol
 
         def fallback(sel: np.ndarray) -> np.ndarray:
             miss = sel[np.isnan(d_bb[sel])]
@@ -550,9 +661,9 @@ class BarrierFilter:
             out: np.ndarray = d_bb[sel]
             return out
 
-        if self.ticks == 0:
-            self.initial_unsafe_pairs = int(np.count_nonzero(
-                fallback(np.arange(npairs)) < need))
+        initial = 0
+        if x.first_tick:
+            initial = int(np.count_nonzero(fallback(np.arange(npairs)) < need))
         allp = np.arange(npairs)
         fixed = stale
         level[stale] = 2  # (their three predictions are the same)
@@ -582,19 +693,28 @@ class BarrierFilter:
         d_sent[both] = fallback(both)
         known = d_bb[~np.isnan(d_bb)]
         unresolved = int(np.count_nonzero(known < need - tol))
-        brake = (level == 2) & fr  # stale drones keep what they were sent (not commanded)
+        return BarrierDecision(level, u_brk, npairs, unresolved,
+                               float(d_sent.min(initial=math.inf)), initial)
+
+    def _commit(self, x: BarrierInputs, d: BarrierDecision) -> np.ndarray:
+        """The commands sent (the brake, the turned nominal or the nominal per drone; stale
+        drones keep what they were sent: they are not commanded), the lag's state advanced over
+        the tick, the ghost and its history, the statistics; returns the commands."""
+        level, fr = d.level, x.fr
+        brake = (level == 2) & fr
         turned = (level == 1) & fr
-        out = np.where(brake[:, None], u_brk, np.where(turned[:, None], u_alt, u_nom))
+        out = np.where(brake[:, None], d.u_brk, np.where(turned[:, None], x.u_alt, x.u_nom))
         # record what is sent and advance the lag's state over this tick
+        tau, dt = x.tau, x.dt
         seq = [*self._sent, out]
         old, cur = seq[0], seq[1]
-        a = a0
+        a = x.a0
         if tau > 0.0:
             f = self._f
             if f > 0.0:
                 a = old + (a - old) * math.exp(-f / tau)
             a = cur + (a - cur) * math.exp(-(dt - f) / tau)
-            self._acc = np.where(finite[:, None], a, 0.0)
+            self._acc = np.where(x.finite[:, None], a, 0.0)
         self._sent.append(out)
         # the ghost (the model's acceleration integrated from zero) over this tick
         gp, gv, ga = self._ghost
@@ -603,13 +723,44 @@ class BarrierFilter:
         if self._f > 0.0:
             gp, gv, ga = advance(gp, gv, ga, old, self._f, tau)
         self._ghost = advance(gp, gv, ga, cur, dt - self._f, tau)
-        dmin_sent = float(d_sent.min(initial=math.inf))
+        if x.first_tick:
+            self.initial_unsafe_pairs = d.initial_unsafe_pairs
+        self.aged_out_drone_ticks += x.aged_out
         self.ticks += 1
         self.braking_drone_ticks += int(brake.sum())
-        self.unresolved_pair_ticks += unresolved
-        self.min_predicted_m = min(self.min_predicted_m, dmin_sent)
-        self.last = BarrierStep(brake, turned, len(pairs), unresolved, dmin_sent)
+        self.unresolved_pair_ticks += d.unresolved_pairs
+        self.min_predicted_m = min(self.min_predicted_m, d.min_sent_m)
+        self.last = BarrierStep(brake, turned, d.pairs_checked, d.unresolved_pairs,
+                                d.min_sent_m)
         return out
+
+
+class CompiledBarrierFilter(BarrierFilter):
+    """:class:`BarrierFilter` whose decision (:meth:`_decide`: the candidate paths, their
+    boxes, the candidate pairs and the escalation) is compiled by numba
+    (:func:`showctl.kernel.barrier.decide`, in numpy's order of operations); the inputs and the
+    commit are the reference's own. The same commands, statistics and state, bit for bit
+    (``tests/kernel/test_barrier_kernel.py``)."""
+
+    def _decide(self, x: BarrierInputs) -> BarrierDecision:
+        from showctl.kernel.barrier import decide
+
+        p = self.params
+        level, u_brk, npairs, unresolved, low, initial = decide(
+            x, float(p.max_accel_m_s2), float(p.max_horizontal_accel_m_s2),
+            float(p.max_vertical_accel_m_s2))
+        return BarrierDecision(level, u_brk, npairs, unresolved, low, initial)
+
+
+def barrier_filter(params: BarrierParams, n: int, kernel: str | None = None) -> BarrierFilter:
+    """The barrier filter for ``n`` drones: :class:`CompiledBarrierFilter` when the compiled
+    kernels are in use (``kernel``, else ``$SHOWCTL_KERNEL``, else numba when installed:
+    :func:`showctl.kernel.use_numba`), else the numpy :class:`BarrierFilter`. Both give the
+    same commands."""
+    from showctl.kernel import use_numba
+
+    cls = CompiledBarrierFilter if use_numba(kernel) else BarrierFilter
+    return cls(params, n)
 
 
 def barrier_params(

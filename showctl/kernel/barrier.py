@@ -1,12 +1,13 @@
-"""The barrier safety filter of :mod:`showctl.control.safety`, its predicted paths, pair test
-and escalation compiled.
+"""The decision of the barrier safety filter of :mod:`showctl.control.safety` compiled: its
+predicted paths, pair test and escalation.
 
-:class:`CompiledBarrierFilter` is a :class:`showctl.control.safety.BarrierFilter` whose
-:meth:`~CompiledBarrierFilter.filter` builds the three candidate paths of every drone
-(nominal then brake, turned then brake, brake now), their bounding boxes and the chord minimum
-of each candidate pair in loops compiled by numba, with numpy's operation order for each
-element (no fastmath, so no fused multiply-adds), because the filter's choices sit on the
-safety boundary and a rounding difference there would change a decision:
+:func:`decide` is ``BarrierFilter._decide`` of :mod:`showctl.control.safety`: on the same
+inputs (``BarrierInputs``: the states predicted to now, the commands in flight, the horizon, the
+distance needed, all computed by the reference's ``_inputs``) it builds the three candidate
+paths of every drone (nominal then brake, turned then brake, brake now), their bounding boxes
+and the chord minimum of each candidate pair in loops compiled by numba, with numpy's operation
+order for each element (no fastmath, so no fused multiply-adds), because the filter's choices
+sit on the safety boundary and a rounding difference there would change a decision:
 
 * what numpy computes with its own vector routines stays numpy's, called on the same values:
   the dense product of the linear part (``base``, BLAS) and every ``expm1`` of the ramp
@@ -23,10 +24,10 @@ safety boundary and a rounding difference there would change a decision:
 * the escalation to the fixed point (:func:`escalate`) makes the reference's tests, pair by
   pair, with the reference's thresholds.
 
-The code outside the compiled parts is the reference's ``filter`` (the inputs, the commands in
-flight, the lag's state, the ghost of the prediction by telemetry age, the statistics),
-repeated here because it is one method there; a change to it in
-:mod:`showctl.control.safety` must be made here too (the lockstep tests catch a difference).
+``showctl.control.safety.CompiledBarrierFilter`` overrides only ``_decide`` with it (the inputs
+and the commit, the lag's state, the ghost and the statistics, are the reference's own code),
+and ``showctl.control.safety.barrier_filter`` picks it when the compiled kernels are in use.
+This module imports nothing of :mod:`showctl.control` (the dependency runs control -> kernel).
 Layout: the paths are ``(3, N, S, 3)`` (a drone's samples contiguous for the pair test), not
 the reference's ``(3, S, N, 3)``.
 """
@@ -34,14 +35,17 @@ the reference's ``(3, S, N, 3)``.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from showctl.control.safety import _TURN_RIGHT, BarrierFilter, BarrierStep, _sample_times
 from showctl.geometry import close_pairs
 from showctl.kernel._jit import njit
 from showctl.kernel.pairs import cell_pairs
-from showctl.sim.plant import advance, free_response, ramp_response
+from showctl.sim.plant import free_response, ramp_response
+
+if TYPE_CHECKING:
+    from showctl.control.safety import BarrierInputs
 
 
 @njit
@@ -338,192 +342,121 @@ def escalate(traj: np.ndarray, i: np.ndarray, j: np.ndarray, level: np.ndarray,
     return low, unresolved, initial
 
 
-class CompiledBarrierFilter(BarrierFilter):
-    """:class:`showctl.control.safety.BarrierFilter` with its paths and pair test compiled;
-    the same commands, statistics and state (tests hold them to 1e-9)."""
+def plans(v3: np.ndarray, starts: tuple[float, float, float], theta: np.ndarray, dt: float,
+          tau: float, max_a: float, max_h: float, max_v: float,
+          pulses: list[tuple[float, float]]) -> tuple[np.ndarray, ...]:
+    """The reference's ``_plan`` for the three candidates (velocities to cancel ``v3``
+    ``(3, N, 3)`` from ``starts``, lag ``tau``, the acceleration limits ``max_a``, ``max_h``,
+    ``max_v``) up to its paths: ``(r0, tab1, tab2, inv, ab, rem / dt, d, first, pulse)``. Its
+    ``(S, N)`` ramp responses ``r(theta - t1)``, ``r(theta - t1 - dt)`` depend on the drone
+    only through its number of full braking ticks: they come as ``(3, K, S)`` tables (numpy's
+    ``ramp_response`` on the same arguments, once per number that occurs, shared by plans with
+    the same start) and ``inv`` ``(3, N)`` the drones' rows. Last, ``pulse``
+    ``(len(pulses), S)``: the reference's ``_pulse`` of each ``(start, length)``; every ramp
+    response of the tick in one numpy call."""
+    n = v3.shape[1]
+    d = np.empty((3, n, 3))
+    ab = np.empty((3, n))
+    nfull = np.empty((3, n))
+    remdt = np.empty((3, n))
+    first = np.empty((3, n, 3))
+    for c in range(3):
+        plan_coeffs_into(v3[c], dt, max_a, max_h, max_v, d[c], ab[c], nfull[c], remdt[c],
+                         first[c])
+    ns = theta.shape[0]
+    inv = np.empty((3, n), dtype=np.int64)
+    groups = [[c for c in range(3) if starts[c] == st] for st in dict.fromkeys(starts)]
+    ks = []
+    for g in groups:  # plans with the same start share their tables
+        nf = nfull[g].reshape(-1)
+        lo_k = float(nf.min(initial=0.0))
+        span = float(nf.max(initial=0.0)) - lo_k + 1.0
+        if math.isfinite(span) and span <= 1e6:  # the numbers that occur, in order
+            at = (nf - lo_k).astype(np.int64)
+            used = np.zeros(int(span), dtype=bool)
+            used[at] = True
+            row = np.cumsum(used) - 1
+            k = lo_k + np.flatnonzero(used).astype(float)
+            rows = row[at]
+        else:
+            k, rows = np.unique(nf, return_inverse=True)
+        inv[g] = np.asarray(rows, dtype=np.int64).reshape(len(g), n)
+        ks.append(k)
+    th = theta[None, :]
+    args = [theta - st for st in starts]
+    for g, k in zip(groups, ks, strict=True):
+        x1 = th - (starts[g[0]] + k * dt)[:, None]  # th - t1, as the reference
+        args += [x1, x1 - dt]  # and (th - t1) - dt
+    extra = []
+    for st0, ln in pulses:  # _pulse's two ramp responses
+        extra += [theta - st0, theta - st0 - ln]
+    val = ramp_response(np.concatenate([x.reshape(-1) for x in args + extra]), tau)
+    kmax = max(len(k) for k in ks)
+    r0 = val[:3 * ns].reshape(3, ns)
+    tab1 = np.zeros((3, kmax, ns))
+    tab2 = np.zeros((3, kmax, ns))
+    at0 = 3 * ns
+    for g, k in zip(groups, ks, strict=True):
+        m = len(k) * ns
+        t1v = val[at0:at0 + m].reshape(-1, ns)
+        t2v = val[at0 + m:at0 + 2 * m].reshape(-1, ns)
+        for c in g:
+            tab1[c, :len(k)] = t1v
+            tab2[c, :len(k)] = t2v
+        at0 += 2 * m
+    pv = val[at0:].reshape(-1, ns)
+    pulse = pv[0::2] - pv[1::2]
+    return r0, tab1, tab2, inv, ab, remdt, d, first, pulse
 
-    def _plans(self, v3: np.ndarray, starts: tuple[float, float, float], theta: np.ndarray,
-               dt: float, pulses: list[tuple[float, float]]) -> tuple[np.ndarray, ...]:
-        """The reference's ``_plan`` for the three candidates (velocities to cancel ``v3``
-        ``(3, N, 3)`` from ``starts``) up to its paths: ``(r0, tab1, tab2, inv, ab, rem / dt,
-        d, first)``. Its ``(S, N)`` ramp responses ``r(theta - t1)``, ``r(theta - t1 - dt)``
-        depend on the drone only through its number of full braking ticks: they come as
-        ``(3, K, S)`` tables (numpy's ``ramp_response`` on the same arguments, once per number
-        that occurs, shared by plans with the same start) and ``inv`` ``(3, N)`` the drones'
-        rows. Last, ``pulse`` ``(len(pulses), S)``: :func:`showctl.control.safety._pulse` of
-        each ``(start, length)``; every ramp response of the tick in one numpy call."""
-        p = self.params
-        tau = p.response.lag_s
-        n = v3.shape[1]
-        d = np.empty((3, n, 3))
-        ab = np.empty((3, n))
-        nfull = np.empty((3, n))
-        remdt = np.empty((3, n))
-        first = np.empty((3, n, 3))
-        for c in range(3):
-            plan_coeffs_into(v3[c], dt, float(p.max_accel_m_s2),
-                             float(p.max_horizontal_accel_m_s2),
-                             float(p.max_vertical_accel_m_s2), d[c], ab[c], nfull[c],
-                             remdt[c], first[c])
-        ns = theta.shape[0]
-        inv = np.empty((3, n), dtype=np.int64)
-        groups = [[c for c in range(3) if starts[c] == st] for st in dict.fromkeys(starts)]
-        ks = []
-        for g in groups:  # plans with the same start share their tables
-            nf = nfull[g].reshape(-1)
-            lo_k = float(nf.min(initial=0.0))
-            span = float(nf.max(initial=0.0)) - lo_k + 1.0
-            if math.isfinite(span) and span <= 1e6:  # the numbers that occur, in order
-                at = (nf - lo_k).astype(np.int64)
-                used = np.zeros(int(span), dtype=bool)
-                used[at] = True
-                row = np.cumsum(used) - 1
-                k = lo_k + np.flatnonzero(used).astype(float)
-                rows = row[at]
-            else:
-                k, rows = np.unique(nf, return_inverse=True)
-            inv[g] = np.asarray(rows, dtype=np.int64).reshape(len(g), n)
-            ks.append(k)
-        th = theta[None, :]
-        args = [theta - st for st in starts]
-        for g, k in zip(groups, ks, strict=True):
-            x1 = th - (starts[g[0]] + k * dt)[:, None]  # th - t1, as the reference
-            args += [x1, x1 - dt]  # and (th - t1) - dt
-        extra = []
-        for st0, ln in pulses:  # _pulse's two ramp responses
-            extra += [theta - st0, theta - st0 - ln]
-        val = ramp_response(np.concatenate([x.reshape(-1) for x in args + extra]), tau)
-        kmax = max(len(k) for k in ks)
-        r0 = val[:3 * ns].reshape(3, ns)
-        tab1 = np.zeros((3, kmax, ns))
-        tab2 = np.zeros((3, kmax, ns))
-        at0 = 3 * ns
-        for g, k in zip(groups, ks, strict=True):
-            m = len(k) * ns
-            t1v = val[at0:at0 + m].reshape(-1, ns)
-            t2v = val[at0 + m:at0 + 2 * m].reshape(-1, ns)
-            for c in g:
-                tab1[c, :len(k)] = t1v
-                tab2[c, :len(k)] = t2v
-            at0 += 2 * m
-        pv = val[at0:].reshape(-1, ns)
-        pulse = pv[0::2] - pv[1::2]
-        return r0, tab1, tab2, inv, ab, remdt, d, first, pulse
 
-    def filter(
-        self,
-        pos_enu_m: np.ndarray,
-        vel_enu_m_s: np.ndarray,
-        accel_enu_m_s2: np.ndarray,
-        dt_s: float,
-        fresh: np.ndarray | None = None,
-        age_s: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """:meth:`showctl.control.safety.BarrierFilter.filter`, compiled (same arguments)."""
-        if self._dt is None or abs(dt_s - self._dt) > 1e-12:
-            self._setup(dt_s)
-        p = self.params
-        dt = float(dt_s)
-        tau, lat = p.response.lag_s, self._lat
-        n = self.n
-        pos = np.asarray(pos_enu_m, dtype=float)
-        vel = np.asarray(vel_enu_m_s, dtype=float)
-        u_nom = np.asarray(accel_enu_m_s2, dtype=float)
-        finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
-        fr = finite if fresh is None else (np.asarray(fresh, dtype=bool) & finite)
-        pos = np.where(finite[:, None], pos, 0.0)
-        vel = np.where(finite[:, None], vel, 0.0)
-        ages = self.age_s if age_s is None else age_s
-        if ages is not None:
-            age = np.asarray(ages, dtype=float)
-            pos, vel, known = self._predict_by_age(pos, vel, age)
-            old_ = finite & ~(known & (age <= p.max_age_s))
-            self.aged_out_drone_ticks += int(np.count_nonzero(old_ & fr))
-            fr = fr & ~old_
-        a0 = self._acc
-        pend = list(self._sent)
-        starts = [max(0.0, lat - (m + 1) * dt) for m in range(len(pend))]
-        ends = [lat - m * dt for m in range(len(pend))]
-        v_eff = vel + tau * a0
-        for m, (s, e) in enumerate(zip(starts, ends, strict=True)):
-            v_eff = v_eff + pend[-1 - m] * max(0.0, e - s)
-        vm_max = float(np.sqrt(np.square(v_eff).sum(axis=1)).max(initial=0.0))
-        a_b_min = float(self._brake_accel_limit(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]))
-                        .min())
-        hold = self._hold
-        t_end = (lat + 2.0 * dt + (hold - dt) + (vm_max + p.accel_bound_m_s2 * hold) / a_b_min
-                 + dt)
-        step = p.sample_s
-        theta = _sample_times(t_end, step, tau)
-        ns = len(theta)
-        u_alt = u_nom @ _TURN_RIGHT
-        v3 = np.stack([v_eff + u_nom * hold, v_eff + u_alt * hold, v_eff])
-        live = [m for m, (s, e) in enumerate(zip(starts, ends, strict=True)) if e > s]
-        r0, tab1, tab2, inv, ab, remdt, d, first, pulse = self._plans(
-            v3, (lat + hold, lat + hold, lat), theta, dt,
-            [(starts[m], ends[m] - starts[m]) for m in live] + [(lat, hold)])
-        cols = [np.ones(ns), theta, free_response(theta, tau)]
-        xs = [pos, vel, a0]
-        for q, m in enumerate(live):
-            cols.append(pulse[q])
-            xs.append(pend[-1 - m])
-        base_c = np.stack(cols, axis=1)
-        base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)
-        cand = pulse[-1]
-        u_brk = first[2]
-        stale = finite & ~fr
-        traj = np.empty((3, n, ns, 3))
-        lo = np.empty((n, 3))
-        hi = np.empty((n, 3))
-        paths_into(np.ascontiguousarray(base), np.ascontiguousarray(cand),
-                   np.ascontiguousarray(u_nom), np.ascontiguousarray(u_alt), r0, tab1, tab2,
-                   inv, ab, remdt, d, stale, traj, lo, hi)
-        a_bound = p.accel_bound_m_s2
-        chord_err = 2.0 * a_bound * step * step / 8.0
-        need = p.keep_m + self._margin + chord_err + 2.0 * a_bound * tau * tau * math.exp(-7.0)
-        pi_, pj_, ok = box_pairs(lo, hi, finite, need)
-        if ok:
-            pairs = np.stack([pi_, pj_], axis=1)
-        else:  # a domain too sparse for a cell grid: the reference's KD-tree
-            ctr = 0.5 * (lo + hi)
-            rad = 0.5 * np.sqrt(np.square(hi - lo) @ np.ones(3))
-            r_max = float(rad[finite].max(initial=0.0))
-            pairs = close_pairs(ctr, need + 2.0 * r_max, mask=finite)
-            if len(pairs):
-                a_, b_ = pairs[:, 0], pairs[:, 1]
-                sep = np.maximum(np.maximum(lo[b_] - hi[a_], lo[a_] - hi[b_]), 0.0)
-                pairs = pairs[np.square(sep) @ np.ones(3) < need * need]
-        level = np.zeros(n, dtype=np.intp)
-        i, j = ((np.ascontiguousarray(pairs[:, 0], dtype=np.int64),
-                 np.ascontiguousarray(pairs[:, 1], dtype=np.int64)) if len(pairs)
-                else (np.zeros(0, np.int64), np.zeros(0, np.int64)))
-        tol = 0.0 if self.ticks == 0 else 2.0 * chord_err
-        dmin_sent, unresolved, initial = escalate(traj, i, j, level, fr, stale, need, tol,
-                                                  self.ticks == 0)
-        if self.ticks == 0:
-            self.initial_unsafe_pairs = initial
-        brake = (level == 2) & fr
-        turned = (level == 1) & fr
-        out = np.where(brake[:, None], u_brk, np.where(turned[:, None], u_alt, u_nom))
-        seq = [*self._sent, out]
-        old, cur = seq[0], seq[1]
-        a = a0
-        if tau > 0.0:
-            f = self._f
-            if f > 0.0:
-                a = old + (a - old) * math.exp(-f / tau)
-            a = cur + (a - cur) * math.exp(-(dt - f) / tau)
-            self._acc = np.where(finite[:, None], a, 0.0)
-        self._sent.append(out)
-        gp, gv, ga = self._ghost
-        old, cur = np.nan_to_num(old), np.nan_to_num(cur)
-        self._hist.append((gp, gv, ga, old, cur))
-        if self._f > 0.0:
-            gp, gv, ga = advance(gp, gv, ga, old, self._f, tau)
-        self._ghost = advance(gp, gv, ga, cur, dt - self._f, tau)
-        self.ticks += 1
-        self.braking_drone_ticks += int(brake.sum())
-        self.unresolved_pair_ticks += unresolved
-        self.min_predicted_m = min(self.min_predicted_m, dmin_sent)
-        self.last = BarrierStep(brake, turned, len(pairs), unresolved, dmin_sent)
-        return out
+def decide(x: BarrierInputs, max_a: float, max_h: float, max_v: float
+           ) -> tuple[np.ndarray, np.ndarray, int, int, float, int]:
+    """The reference's decision (``BarrierFilter._decide``) compiled, on the same inputs ``x``
+    (:class:`showctl.control.safety.BarrierInputs`) with the acceleration limits ``max_a``
+    (total), ``max_h`` (horizontal), ``max_v`` (vertical), m/s^2: returns ``(level, u_brk,
+    pairs checked, unresolved pairs, smallest predicted distance sent, initial unsafe pairs)``,
+    the fields of its ``BarrierDecision``."""
+    dt, tau, lat, hold = x.dt, x.tau, x.lat, x.hold
+    theta = x.theta
+    ns = len(theta)
+    u_nom, u_alt = x.u_nom, x.u_alt
+    n = u_nom.shape[0]
+    v3 = np.stack([x.v_eff + u_nom * hold, x.v_eff + u_alt * hold, x.v_eff])
+    live = [m for m, (s, e) in enumerate(zip(x.starts, x.ends, strict=True)) if e > s]
+    r0, tab1, tab2, inv, ab, remdt, d, first, pulse = plans(
+        v3, (lat + hold, lat + hold, lat), theta, dt, tau, max_a, max_h, max_v,
+        [(x.starts[m], x.ends[m] - x.starts[m]) for m in live] + [(lat, hold)])
+    cols = [np.ones(ns), theta, free_response(theta, tau)]
+    xs = [x.pos, x.vel, x.a0]
+    for q, m in enumerate(live):
+        cols.append(pulse[q])
+        xs.append(x.pend[-1 - m])
+    base_c = np.stack(cols, axis=1)
+    base = (base_c @ np.stack(xs).reshape(len(xs), -1)).reshape(ns, n, 3)
+    cand = pulse[-1]
+    traj = np.empty((3, n, ns, 3))
+    lo = np.empty((n, 3))
+    hi = np.empty((n, 3))
+    paths_into(np.ascontiguousarray(base), np.ascontiguousarray(cand),
+               np.ascontiguousarray(u_nom), np.ascontiguousarray(u_alt), r0, tab1, tab2,
+               inv, ab, remdt, d, x.stale, traj, lo, hi)
+    need, finite = x.need, x.finite
+    pi_, pj_, ok = box_pairs(lo, hi, finite, need)
+    if ok:
+        pairs = np.stack([pi_, pj_], axis=1)
+    else:  # a domain too sparse for a cell grid: the reference's KD-tree
+        ctr = 0.5 * (lo + hi)
+        rad = 0.5 * np.sqrt(np.square(hi - lo) @ np.ones(3))
+        r_max = float(rad[finite].max(initial=0.0))
+        pairs = close_pairs(ctr, need + 2.0 * r_max, mask=finite)
+        if len(pairs):
+            a_, b_ = pairs[:, 0], pairs[:, 1]
+            sep = np.maximum(np.maximum(lo[b_] - hi[a_], lo[a_] - hi[b_]), 0.0)
+            pairs = pairs[np.square(sep) @ np.ones(3) < need * need]
+    level = np.zeros(n, dtype=np.intp)
+    i, j = ((np.ascontiguousarray(pairs[:, 0], dtype=np.int64),
+             np.ascontiguousarray(pairs[:, 1], dtype=np.int64)) if len(pairs)
+            else (np.zeros(0, np.int64), np.zeros(0, np.int64)))
+    low, unresolved, initial = escalate(traj, i, j, level, x.fr, x.stale, need, x.tol,
+                                        x.first_tick)
+    return level, first[2], len(pairs), unresolved, low, initial

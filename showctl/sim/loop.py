@@ -231,10 +231,10 @@ def simulate(
         ctrl.kernel = kernel_name(kernel)
     if ctrl.kernel == "numba" and ctrl.safety_filter is not None:
         # method: barrier: the filter's paths and pair test compiled (the same commands)
-        from showctl.kernel.barrier import CompiledBarrierFilter
+        from showctl.control.safety import barrier_filter
 
-        ctrl.safety_filter = CompiledBarrierFilter(ctrl.safety_filter.params,
-                                                   ctrl.safety_filter.n)
+        ctrl.safety_filter = barrier_filter(ctrl.safety_filter.params, ctrl.safety_filter.n,
+                                            kernel="numba")
     if hasattr(show.reference, "sample"):
         sampler = None
         if ctrl.kernel == "numba" and ctrl.safety_filter is None:

@@ -1,5 +1,6 @@
-"""The compiled barrier filter (``showctl.kernel.barrier``) against the numpy filter
-(``showctl.control.safety``): the same commands, choices and statistics to 1e-9, tick by tick
+"""The compiled barrier filter (``showctl.control.safety.CompiledBarrierFilter``, its decision in
+``showctl.kernel.barrier``) against the numpy filter (``showctl.control.safety.BarrierFilter``):
+the same commands, choices and statistics to 1e-9, tick by tick
 on the same inputs (lockstep), on the swap, the crossing, a paper show and random packs."""
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from showctl.sim import LaggedDoubleIntegratorBackend, Setpoints, VehicleRespons
 
 pytest.importorskip("numba")
 
-from showctl.kernel.barrier import CompiledBarrierFilter, box_pairs  # noqa: E402
+from showctl.control.safety import CompiledBarrierFilter  # noqa: E402
+from showctl.kernel.barrier import box_pairs  # noqa: E402
 
 SHOWS = Path(__file__).resolve().parents[2] / "shows"
 TOL = 1e-9
