@@ -4,7 +4,8 @@ One call of :func:`run_ticks` runs up to thousands of ticks without returning to
 tick is what the reference does in Python, in the same order:
 
 * the reference ``h``, ``hdot``, ``hddot`` at the tick's time, evaluated in place from the
-  keyframe segment and the sinusoids (:func:`ref_into`);
+  keyframe segment and the sinusoids (:func:`showctl.kernel.reference.ref_into`, the same
+  function preflight's block sampler calls at each time);
 * the law (consensus over the CSR graph, APF pairs, tangential term, saturation, conditional
   integration) on the state;
 * the monitor's frame: the exact within-step minimum distance (chord closest approach) and
@@ -36,9 +37,9 @@ import numpy as np
 
 from showctl.kernel._jit import njit
 from showctl.kernel.law import consensus_into
-from showctl.kernel.metrics import chord_min, diameter
+from showctl.kernel.metrics import diameter
 from showctl.kernel.pairs import MAX_CELLS_PER_POINT, MAX_KERNEL_CELLS, cell_pairs_within
-from showctl.kernel.reference import _min_jerk
+from showctl.kernel.reference import ref_into
 
 DONE = 0
 STOP_LIST = 1
@@ -64,82 +65,34 @@ F_SIZE = 5
 
 
 @njit
-def ref_into(tq: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarray, mot: np.ndarray,
-             amp: np.ndarray, cph: np.ndarray, sph: np.ndarray,
-             h: np.ndarray, hd: np.ndarray, hdd: np.ndarray) -> None:
-    """The reference at one time into ``(N, 3)`` ``h``, ``hd``, ``hdd`` (ENU m, m/s, m/s^2).
-
-    :meth:`showctl.show.reference.Reference.sample`'s formulas, with the per-segment and
-    per-motion scalars computed once per tick; a sinusoid's ``sin(w (t - t0) + phase_i)`` by
-    the angle sum from the drone's ``cos``/``sin(phase_i)`` (``cph``, ``sph``), which agrees
-    with numpy's to a few ulp.
-    """
-    n = off.shape[1]
-    nk = kt.shape[0]
-    if nk == 1:
-        for r in range(n):
-            for ax in range(3):
-                h[r, ax] = off[0, r, ax]
-                hd[r, ax] = 0.0
-                hdd[r, ax] = 0.0
-    else:
-        k = np.searchsorted(kt, tq, side="right") - 1
-        k = min(max(k, 0), nk - 2)
-        t0 = kt[k] + hold[k]
-        span = kt[k + 1] - t0
-        s, ds, dds = _min_jerk((tq - t0) / span)
-        g1 = ds / span
-        g2 = dds / (span * span)
-        for r in range(n):
-            for ax in range(3):
-                dl = off[k + 1, r, ax] - off[k, r, ax]
-                h[r, ax] = off[k, r, ax] + s * dl
-                hd[r, ax] = g1 * dl
-                hdd[r, ax] = g2 * dl
-    for mi in range(mot.shape[0]):
-        period, ts0, ts1, ramp = mot[mi, 0], mot[mi, 1], mot[mi, 2], mot[mi, 3]
-        w = 2.0 * np.pi / period
-        inside = 1.0 if (tq >= ts0 and tq <= ts1) else 0.0
-        e = inside
-        de = 0.0
-        dde = 0.0
-        if ramp > 0.0:
-            s1, d1, dd1 = _min_jerk((tq - ts0) / ramp)
-            if np.isfinite(ts1):
-                s2, d2, dd2 = _min_jerk((ts1 - tq) / ramp)
-            else:
-                s2, d2, dd2 = 1.0, 0.0, 0.0
-            e = inside * s1 * s2
-            de = inside * (d1 / ramp * s2 - s1 * d2 / ramp)
-            r2 = ramp * ramp
-            dde = inside * (dd1 / r2 * s2 - 2.0 * d1 * d2 / r2 + s1 * dd2 / r2)
-        if e == 0.0 and de == 0.0 and dde == 0.0:
-            continue
-        a_t = w * (tq - ts0)
-        sa = math.sin(a_t)
-        ca = math.cos(a_t)
-        w2 = -(w * w)
-        for r in range(n):
-            sn = sa * cph[mi, r] + ca * sph[mi, r]
-            cs = ca * cph[mi, r] - sa * sph[mi, r]
-            for ax in range(3):
-                a = amp[mi, r, ax]
-                f = sn * a
-                df = (w * cs) * a
-                ddf = (w2 * sn) * a
-                h[r, ax] += e * f
-                hd[r, ax] += de * f + e * df
-                hdd[r, ax] += dde * f + 2.0 * de * df + e * ddf
+def _chord2(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
+    """The square of :func:`showctl.kernel.metrics.chord_min` (the same bits before its
+    ``sqrt``; the division only when the closest point is inside the chord), m^2."""
+    d0 = b0 - a0
+    d1 = b1 - a1
+    d2 = b2 - a2
+    dot = a0 * d0 + a1 * d1 + a2 * d2
+    if dot >= 0.0:  # s clamps to 0: the start
+        return a0 * a0 + a1 * a1 + a2 * a2
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    s = -dot / (dd if dd > 0.0 else 1.0)
+    s = min(s, 1.0)
+    r0 = a0 + s * d0
+    r1 = a1 + s * d1
+    r2 = a2 + s * d2
+    return r0 * r0 + r1 * r1 + r2 * r2
 
 
 @njit
-def _pair_pass(pos: np.ndarray, vel: np.ndarray, pi: np.ndarray, pj: np.ndarray,
-               avoid_on: bool, av: np.ndarray, rho_min: float, big_d: float,
-               rep: np.ndarray, tan: np.ndarray, count: np.ndarray, minus: np.ndarray,
-               cand: np.ndarray) -> tuple[int, float]:
+def _pair_pass(pos: np.ndarray, vel: np.ndarray, prev: np.ndarray, pi: np.ndarray,
+               pj: np.ndarray, avoid_on: bool, av: np.ndarray, rho_min: float, big_d: float,
+               rep: np.ndarray, tan: np.ndarray, count: np.ndarray, cand: np.ndarray,
+               crho2: np.ndarray, cq2: np.ndarray) -> tuple[int, float]:
     """One pass over the list: the law's APF pairs into ``rep``/``tan`` (when ``avoid_on``)
     and the monitor's candidates (pairs within ``max(min, rho_min) + big_d`` of the running
-    minimum: a superset of the final selection) into ``cand``.
+    minimum: a superset of the final selection) into ``cand``, with their squared distance
+    (``crho2``) and squared chord minimum over the step from ``prev`` (``cq2``), so that the
+    selection (:func:`_select`) reads no position again.
 
     Returns ``(number of candidates, min squared distance over the list)``.
     """
@@ -164,14 +117,15 @@ def _pair_pass(pos: np.ndarray, vel: np.ndarray, pi: np.ndarray, pj: np.ndarray,
         r1 = pos[i, 1] - pos[j, 1]
         r2 = pos[i, 2] - pos[j, 2]
         rho2 = r0 * r0 + r1 * r1 + r2 * r2
-        if rho2 < dmin2:  # a candidate even if sqrt(rho2)^2 rounds below rho2
-            dmin2 = rho2
-            t = max(math.sqrt(rho2), rho_min) + big_d
-            thr2 = t * t
+        if rho2 <= thr2 or rho2 < dmin2:  # a candidate even if sqrt(rho2)^2 rounds below
+            if rho2 < dmin2:
+                dmin2 = rho2
+                t = max(math.sqrt(rho2), rho_min) + big_d
+                thr2 = t * t
             cand[nc] = p
-            nc += 1
-        elif rho2 <= thr2:
-            cand[nc] = p
+            crho2[nc] = rho2
+            cq2[nc] = _chord2(prev[i, 0] - prev[j, 0], prev[i, 1] - prev[j, 1],
+                              prev[i, 2] - prev[j, 2], r0, r1, r2)
             nc += 1
         if rho2 < d2:
             k_in += 1
@@ -237,14 +191,14 @@ def _tick(tq: float, dt: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarra
           all_pairs: bool, rho_min: float, first: bool,
           h: np.ndarray, hd: np.ndarray, hdd: np.ndarray, x: np.ndarray, uc: np.ndarray,
           rep: np.ndarray, tan: np.ndarray, acc: np.ndarray, count: np.ndarray,
-          minus: np.ndarray, cand: np.ndarray, sel: np.ndarray, dist: np.ndarray
-          ) -> tuple[int, float, int]:
+          cand: np.ndarray, crho2: np.ndarray, cq2: np.ndarray, sel: np.ndarray,
+          dist: np.ndarray) -> tuple[int, float, int]:
     """The law and the monitor's pair figures of one tick (the list is valid for it).
 
     Returns ``(code, step_min, nsel)``: ``code`` 0, or 1 when the list does not cover this
     tick (the caller rebuilds it and calls again; ``step_min`` is then the monitor's
-    threshold, ``inf`` when the list had no pair); the step minimum; the selected pairs
-    (``sel``: list indices, ``dist``: chord minima).
+    threshold, ``inf`` when the list had no pair); the step minimum; the pairs whose chord
+    is closer than ``rho_min`` (``sel``: list indices, ``dist``: chord minima).
     """
     n = pos.shape[0]
     k1, k2, k3 = gains[0], gains[1], gains[2]
@@ -258,8 +212,8 @@ def _tick(tq: float, dt: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarra
         if not r_cover >= av[2]:
             return 1, 0.0, 0
     big_d = 2.0 * math.sqrt(fs[F_MOVED_STEP])
-    nc, dmin2 = _pair_pass(pos, vel, pi, pj, avoid_on, av, rho_min, big_d, rep, tan,
-                           count, minus, cand)
+    nc, dmin2 = _pair_pass(pos, vel, prev, pi, pj, avoid_on, av, rho_min, big_d, rep, tan,
+                           count, cand, crho2, cq2)
     thr = max(math.sqrt(dmin2), rho_min) + big_d
     if not all_pairs and not thr <= r_cover:
         if not exact:
@@ -277,35 +231,34 @@ def _tick(tq: float, dt: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarra
     consensus_into(indptr, indices, data, x, uc)
     # the first frame: every candidate (the reference takes every listed pair then)
     sel_thr = math.inf if first else thr
-    m, step_min = _select(pos, prev, pi, pj, cand, nc, sel_thr, sel, dist)
+    m, step_min = _select(nc, sel_thr, rho_min, cand, crho2, cq2, sel, dist)
     return 0, step_min, m
 
 
 @njit
-def _select(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndarray,
-            cand: np.ndarray, nc: int, thr: float, sel: np.ndarray, dist: np.ndarray
-            ) -> tuple[int, float]:
-    """The monitor's selection among the candidates (the reference's rule, ``|r| <= thr``)
-    and their chord minima over the step from ``prev``; returns ``(count, step minimum)``."""
+def _select(nc: int, thr: float, rho_min: float, cand: np.ndarray, crho2: np.ndarray,
+            cq2: np.ndarray, sel: np.ndarray, dist: np.ndarray) -> tuple[int, float]:
+    """The monitor's selection among the candidates of :func:`_pair_pass` (the reference's
+    rule, ``|r| <= thr``): the pairs whose chord over the step may be closer than ``rho_min``
+    into ``sel`` (list indices) and ``dist`` (chord minima, m); returns ``(count, step
+    minimum)``. The ``sqrt`` is monotone, so the step minimum is the root of the least
+    square, and the only roots taken are its and those of the squares near ``rho_min^2``."""
     thr2 = thr * thr
+    guard2 = rho_min * rho_min * (1.0 + 1e-9)
     m = 0
+    best2 = math.inf
     for q in range(nc):
-        p = cand[q]
-        i = pi[p]
-        j = pj[p]
-        x0 = pos[i, 0] - pos[j, 0]
-        y0 = pos[i, 1] - pos[j, 1]
-        z0 = pos[i, 2] - pos[j, 2]
-        if x0 * x0 + y0 * y0 + z0 * z0 <= thr2:
-            sel[m] = p
-            dist[m] = chord_min(prev[i, 0] - prev[j, 0], prev[i, 1] - prev[j, 1],
-                                prev[i, 2] - prev[j, 2], x0, y0, z0)
-            m += 1
-    step_min = math.inf
-    for q in range(m):
-        if dist[q] < step_min:
-            step_min = dist[q]
-    return m, step_min
+        if crho2[q] <= thr2:
+            c2 = cq2[q]
+            if c2 < best2:
+                best2 = c2
+            if c2 <= guard2:
+                c = math.sqrt(c2)
+                if c < rho_min:
+                    sel[m] = cand[q]
+                    dist[m] = c
+                    m += 1
+    return m, math.sqrt(best2)
 
 
 @njit
@@ -494,7 +447,6 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
     fs[F_MOVED_LIST] = math.sqrt(_moved2(pos, lpos)) if lpos.shape[0] == n else math.inf
     rep = np.empty((n, 3))
     tan = np.empty((n, 3))
-    minus = np.empty((n, 3))
     count = np.empty(n, dtype=np.int64)
     av = np.zeros(5)
     nsel = 0
@@ -505,14 +457,16 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
     ok_frame = False
     for attempt in range(_ATTEMPTS):
         cand = np.empty(pi.shape[0], dtype=np.int64)
+        crho2 = np.empty(pi.shape[0])
+        cq2 = np.empty(pi.shape[0])
         sel = np.empty(pi.shape[0], dtype=np.int64)
         dist = np.empty(pi.shape[0])
         big_d = 2.0 * math.sqrt(fs[F_MOVED_STEP])
-        nc, dmin2 = _pair_pass(pos, pos, pi, pj, False, av, rho_min, big_d, rep, tan, count,
-                               minus, cand)
+        nc, dmin2 = _pair_pass(pos, pos, prev, pi, pj, False, av, rho_min, big_d, rep, tan,
+                               count, cand, crho2, cq2)
         thr = max(math.sqrt(dmin2), rho_min) + big_d
         if all_pairs or thr <= fs[F_RADIUS] - 2.0 * fs[F_MOVED_LIST]:
-            nsel, step_min = _select(pos, prev, pi, pj, cand, nc, thr, sel, dist)
+            nsel, step_min = _select(nc, thr, rho_min, cand, crho2, cq2, sel, dist)
             ok_frame = True
             break
         need = _list_radius(attempt + 1, need, thr, fs, skin, rho_min, 0.0)
@@ -527,7 +481,7 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
         return -1
     nh = 0
     for q in range(nsel):
-        if dist[q] < rho_min and nh < hits.shape[0]:
+        if nh < hits.shape[0]:
             p = sel[q]
             hits[nh, 0] = 0
             hits[nh, 1] = pi[p]
@@ -649,10 +603,11 @@ def run_ticks(
     tan = np.empty((n, 3))
     acc = np.empty((n, 3))
     raw = np.empty((n, 3))
-    minus = np.empty((n, 3))
     count = np.empty(n, dtype=np.int64)
     fig = np.empty(6)
     cand = np.empty(pi.shape[0], dtype=np.int64)
+    crho2 = np.empty(pi.shape[0])
+    cq2 = np.empty(pi.shape[0])
     sel = np.empty(pi.shape[0], dtype=np.int64)
     dist = np.empty(pi.shape[0])
     cap = hits.shape[0]
@@ -676,7 +631,7 @@ def run_ticks(
                 tq, dt, kt, hold, off, mot, amp, cph, sph, pos, vel, prev, z, has_k3,
                 indptr, indices, data, gains, feedforward, avoid_on, av, lim, pi, pj, lpos,
                 fs, skin, all_pairs, rho_min, first_m, h, hd, hdd, x, uc, rep, tan,
-                acc, count, minus, cand, sel, dist)
+                acc, count, cand, crho2, cq2, sel, dist)
             if code == 0 or attempt == _ATTEMPTS - 1:
                 break
             need = _list_radius(attempt, need, step_min, fs, skin, rho_min,
@@ -691,24 +646,21 @@ def run_ticks(
             fs[F_MOVED_LIST] = 0.0
             rebuilds += 1
             cand = np.empty(pi.shape[0], dtype=np.int64)
+            crho2 = np.empty(pi.shape[0])
+            cq2 = np.empty(pi.shape[0])
             sel = np.empty(pi.shape[0], dtype=np.int64)
             dist = np.empty(pi.shape[0])
         if code != 0:  # a list wide enough was not found: the reference runs this tick
             return m, STOP_LIST, nh, pi, pj, lpos, rebuilds
-        nbelow = 0
-        for q in range(nsel):
-            if dist[q] < rho_min:
-                nbelow += 1
-        if nh + nbelow > cap:
+        if nh + nsel > cap:
             return m, STOP_HITS_FULL, nh, pi, pj, lpos, rebuilds
-        for q in range(nsel):
-            if dist[q] < rho_min:
-                p = sel[q]
-                hits[nh, 0] = m
-                hits[nh, 1] = pi[p]
-                hits[nh, 2] = pj[p]
-                hit_d[nh] = dist[q]
-                nh += 1
+        for q in range(nsel):  # (every selected pair is closer than rho_min)
+            p = sel[q]
+            hits[nh, 0] = m
+            hits[nh, 1] = pi[p]
+            hits[nh, 2] = pj[p]
+            hit_d[nh] = dist[q]
+            nh += 1
         s_min[m] = step_min
         fs[F_LAST] = step_min
         fs[F_BEST] = min(fs[F_BEST], step_min)

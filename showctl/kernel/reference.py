@@ -2,12 +2,15 @@
 
 The same formulas as :meth:`showctl.show.reference.Reference.sample` (minimum-jerk segments
 between keyframes after each hold, plus sinusoids under a minimum-jerk ramped envelope), written
-straight into ``(T, N, 3)`` arrays instead of through full-size temporaries. Show frame ENU:
-m, m/s, m/s^2.
+straight into ``(N, 3)`` arrays at one time (:func:`ref_into`, what ``simulate``'s compiled ticks
+call) or ``(T, N, 3)`` arrays at a block of times (:func:`sample_into`, preflight's, which calls
+:func:`ref_into` at each time), instead of through full-size temporaries. Show frame ENU: m, m/s,
+m/s^2.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -25,71 +28,89 @@ def _min_jerk(tau: float) -> tuple[float, float, float]:
 
 
 @njit
-def sample_into(t: np.ndarray, kt: np.ndarray, hold: np.ndarray, off: np.ndarray,
-                mot: np.ndarray, amp: np.ndarray, phase: np.ndarray,
-                h: np.ndarray, hd: np.ndarray, hdd: np.ndarray) -> None:
-    """Fill ``h``, ``hd``, ``hdd`` ``(T, N, 3)`` at times ``t (T,)``.
+def ref_into(tq: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarray, mot: np.ndarray,
+             amp: np.ndarray, cph: np.ndarray, sph: np.ndarray,
+             h: np.ndarray, hd: np.ndarray, hdd: np.ndarray) -> None:
+    """The reference at one time ``tq`` (s) into ``(N, 3)`` ``h``, ``hd``, ``hdd`` (ENU m, m/s,
+    m/s^2): the one piece of arithmetic of the compiled reference, which :func:`sample_into`
+    (preflight, blocks of times) and :mod:`showctl.kernel.loop`'s ticks both call.
 
-    ``kt``, ``hold`` ``(K,)`` and ``off`` ``(K, N, 3)``: the keyframes; ``mot`` ``(M, 5)``
-    rows ``[period_s, t_start_s, t_end_s, ramp_s, 0]``, ``amp`` ``(M, N, 3)``, ``phase``
-    ``(M, N)``: the sinusoids.
+    ``kt``, ``hold`` ``(K,)`` and ``off`` ``(K, N, 3)``: the keyframes; ``mot`` ``(M, 5)`` rows
+    ``[period_s, t_start_s, t_end_s, ramp_s, 0]``, ``amp`` ``(M, N, 3)``: the sinusoids;
+    ``cph``, ``sph`` ``(M, N)``: ``cos`` and ``sin`` of each drone's phase (rad).
+
+    :meth:`showctl.show.reference.Reference.sample`'s formulas, with the per-segment and
+    per-motion scalars computed once per time: a sinusoid's ``sin(w (t - t0) + phase_i)`` by
+    the angle sum ``sin(w (t - t0)) cos(phase_i) + cos(w (t - t0)) sin(phase_i)`` (one
+    ``sin``/``cos`` per motion, not per drone). It differs from numpy's ``sin`` of the summed
+    argument by the rounding of that argument, about ``1e-16 |w (t - t0)|`` (1e-13 at 600 s).
     """
-    nt = t.shape[0]
     n = off.shape[1]
     nk = kt.shape[0]
-    for q in range(nt):
-        tq = t[q]
-        if nk == 1:
-            for r in range(n):
-                for ax in range(3):
-                    h[q, r, ax] = off[0, r, ax]
-                    hd[q, r, ax] = 0.0
-                    hdd[q, r, ax] = 0.0
-        else:
-            k = np.searchsorted(kt, tq, side="right") - 1
-            k = min(max(k, 0), nk - 2)
-            t0 = kt[k] + hold[k]
-            span = kt[k + 1] - t0
-            s, ds, dds = _min_jerk((tq - t0) / span)
-            g1 = ds / span
-            g2 = dds / (span * span)
-            for r in range(n):
-                for ax in range(3):
-                    dl = off[k + 1, r, ax] - off[k, r, ax]
-                    h[q, r, ax] = off[k, r, ax] + s * dl
-                    hd[q, r, ax] = g1 * dl
-                    hdd[q, r, ax] = g2 * dl
-        for mi in range(mot.shape[0]):
-            period, ts0, ts1, ramp = mot[mi, 0], mot[mi, 1], mot[mi, 2], mot[mi, 3]
-            w = 2.0 * np.pi / period
-            inside = 1.0 if (tq >= ts0 and tq <= ts1) else 0.0
-            e = inside
-            de = 0.0
-            dde = 0.0
-            if ramp > 0.0:
-                s1, d1, dd1 = _min_jerk((tq - ts0) / ramp)
-                if np.isfinite(ts1):
-                    s2, d2, dd2 = _min_jerk((ts1 - tq) / ramp)
-                else:
-                    s2, d2, dd2 = 1.0, 0.0, 0.0
-                e = inside * s1 * s2
-                de = inside * (d1 / ramp * s2 - s1 * d2 / ramp)
-                r2 = ramp * ramp
-                dde = inside * (dd1 / r2 * s2 - 2.0 * d1 * d2 / r2 + s1 * dd2 / r2)
-            if e == 0.0 and de == 0.0 and dde == 0.0:
-                continue
-            for r in range(n):
-                arg = w * (tq - ts0) + phase[mi, r]
-                sn = np.sin(arg)
-                cs = np.cos(arg)
-                for ax in range(3):
-                    a = amp[mi, r, ax]
-                    f = sn * a
-                    df = (w * cs) * a
-                    ddf = (-(w * w) * sn) * a
-                    h[q, r, ax] += e * f
-                    hd[q, r, ax] += de * f + e * df
-                    hdd[q, r, ax] += dde * f + 2.0 * de * df + e * ddf
+    if nk == 1:
+        for r in range(n):
+            for ax in range(3):
+                h[r, ax] = off[0, r, ax]
+                hd[r, ax] = 0.0
+                hdd[r, ax] = 0.0
+    else:
+        k = np.searchsorted(kt, tq, side="right") - 1
+        k = min(max(k, 0), nk - 2)
+        t0 = kt[k] + hold[k]
+        span = kt[k + 1] - t0
+        s, ds, dds = _min_jerk((tq - t0) / span)
+        g1 = ds / span
+        g2 = dds / (span * span)
+        for r in range(n):
+            for ax in range(3):
+                dl = off[k + 1, r, ax] - off[k, r, ax]
+                h[r, ax] = off[k, r, ax] + s * dl
+                hd[r, ax] = g1 * dl
+                hdd[r, ax] = g2 * dl
+    for mi in range(mot.shape[0]):
+        period, ts0, ts1, ramp = mot[mi, 0], mot[mi, 1], mot[mi, 2], mot[mi, 3]
+        w = 2.0 * np.pi / period
+        inside = 1.0 if (tq >= ts0 and tq <= ts1) else 0.0
+        e = inside
+        de = 0.0
+        dde = 0.0
+        if ramp > 0.0:
+            s1, d1, dd1 = _min_jerk((tq - ts0) / ramp)
+            if np.isfinite(ts1):
+                s2, d2, dd2 = _min_jerk((ts1 - tq) / ramp)
+            else:
+                s2, d2, dd2 = 1.0, 0.0, 0.0
+            e = inside * s1 * s2
+            de = inside * (d1 / ramp * s2 - s1 * d2 / ramp)
+            r2 = ramp * ramp
+            dde = inside * (dd1 / r2 * s2 - 2.0 * d1 * d2 / r2 + s1 * dd2 / r2)
+        if e == 0.0 and de == 0.0 and dde == 0.0:
+            continue
+        a_t = w * (tq - ts0)
+        sa = math.sin(a_t)
+        ca = math.cos(a_t)
+        w2 = -(w * w)
+        for r in range(n):
+            sn = sa * cph[mi, r] + ca * sph[mi, r]
+            cs = ca * cph[mi, r] - sa * sph[mi, r]
+            for ax in range(3):
+                a = amp[mi, r, ax]
+                f = sn * a
+                df = (w * cs) * a
+                ddf = (w2 * sn) * a
+                h[r, ax] += e * f
+                hd[r, ax] += de * f + e * df
+                hdd[r, ax] += dde * f + 2.0 * de * df + e * ddf
+
+
+@njit
+def sample_into(t: np.ndarray, kt: np.ndarray, hold: np.ndarray, off: np.ndarray,
+                mot: np.ndarray, amp: np.ndarray, cph: np.ndarray, sph: np.ndarray,
+                h: np.ndarray, hd: np.ndarray, hdd: np.ndarray) -> None:
+    """Fill ``h``, ``hd``, ``hdd`` ``(T, N, 3)`` at times ``t (T,)``: :func:`ref_into` at each
+    time (the arrays as there)."""
+    for q in range(t.shape[0]):
+        ref_into(t[q], kt, hold, off, mot, amp, cph, sph, h[q], hd[q], hdd[q])
 
 
 class CompiledSampler:
@@ -111,6 +132,8 @@ class CompiledSampler:
         self.phase = np.ascontiguousarray(
             np.stack([np.broadcast_to(m.phase_rad, (n,)) for m in ms]) if ms
             else np.zeros((0, n)), dtype=f64)
+        self.cph = np.ascontiguousarray(np.cos(self.phase))
+        self.sph = np.ascontiguousarray(np.sin(self.phase))
 
     @classmethod
     def of(cls, ref: Any) -> CompiledSampler | None:
@@ -126,6 +149,6 @@ class CompiledSampler:
         t = np.ascontiguousarray(np.atleast_1d(t_s), dtype=np.float64)
         shape = (t.shape[0], self.off.shape[1], 3)
         h, hd, hdd = np.empty(shape), np.empty(shape), np.empty(shape)
-        sample_into(t, self.kt, self.hold, self.off, self.mot, self.amp, self.phase,
-                    h, hd, hdd)
+        sample_into(t, self.kt, self.hold, self.off, self.mot, self.amp, self.cph,
+                    self.sph, h, hd, hdd)
         return h, hd, hdd

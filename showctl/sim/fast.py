@@ -123,8 +123,7 @@ def run_fused(
     n = p.n
     sampler = bref._sampler
     kt, hold, off, mot, amp = sampler.kt, sampler.hold, sampler.off, sampler.mot, sampler.amp
-    cph = np.ascontiguousarray(np.cos(sampler.phase))
-    sph = np.ascontiguousarray(np.sin(sampler.phase))
+    cph, sph = sampler.cph, sampler.sph
     indptr, indices, data = csr_arrays(ctrl._m_full)
     avr, limr = law_arrays(p)
     has_k3 = p.k3 is not None
