@@ -44,7 +44,7 @@ import numpy as np
 import numpy.typing as npt
 
 from showctl.control.law import LimitParams, saturate
-from showctl.control.safety import BarrierFilter, BarrierParams
+from showctl.control.safety import BarrierParams, barrier_filter
 from showctl.frames import show_to_ned
 
 FloatArray = npt.NDArray[np.float64]
@@ -259,7 +259,8 @@ class CommandedState:
         self._hist_v = np.zeros((depth, self.n, 3))
         self._hist_t = np.full(depth, -np.inf)
         self._rows = np.arange(self.n)
-        self.filter = BarrierFilter(barrier, self.n) if barrier is not None else None
+        # the compiled decision with numba (the same commands: tests/kernel/test_barrier_kernel.py)
+        self.filter = barrier_filter(barrier, self.n) if barrier is not None else None
 
     def model(self) -> tuple[FloatArray, FloatArray]:
         """Where each vehicle should be now, ``(N, 3)`` m and m/s: the setpoint streamed its

@@ -54,7 +54,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from showctl.control.safety import safety_thresholds
+from showctl.control.safety import barrier_filter, safety_thresholds
 from showctl.dist import Cluster, run_jobs
 from showctl.preflight.report import CheckId, Finding, PreflightReport
 from showctl.show.limits import effective_limits
@@ -327,6 +327,9 @@ def fly_simulated(
     if response is None:
         response = response_for_show(show)
     ctrl = controller_from_show(show, dt_s=dt_s, response=response)
+    if ctrl.safety_filter is not None:  # method: barrier: compiled with numba (same commands)
+        ctrl.safety_filter = barrier_filter(ctrl.safety_filter.params, ctrl.safety_filter.n,
+                                            kernel=ctrl.kernel)
     start = hold_positions_m(show) if start_enu_m is None else np.asarray(start_enu_m, float)
     if pert.placement_m is not None:
         start = start + pert.placement_m

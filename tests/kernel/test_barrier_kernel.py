@@ -208,3 +208,39 @@ def test_simulate_uses_the_compiled_filter_with_numba(monkeypatch: pytest.Monkey
     for key in ("barrier_braking_drone_ticks", "barrier_unresolved_pair_ticks",
                 "barrier_initial_unsafe_pairs", "barrier_min_predicted_m"):
         assert a.params[key] == b.params[key], key
+
+
+def test_preflight_closed_loop_and_fly_use_the_compiled_filter(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Preflight's closed loop (fly's gate: the fleet's response with 20 % loss allowed for, the
+    ideal plant of full-state setpoints) flies the compiled filter with numba and gives the
+    numpy run's figures exactly; fly's filter on the measured states is the compiled one too."""
+    from showctl.control.safety import barrier_params
+    from showctl.flight.commanded import CommandedState
+    from showctl.preflight.closed_loop import fly_simulated
+
+    show = load_show(SHOWS / "antipodal_12_barrier.yaml")
+    seen: list[int] = []
+    orig = CompiledBarrierFilter.filter
+
+    def spy(self: CompiledBarrierFilter, *a: Any, **kw: Any) -> np.ndarray:
+        seen.append(1)
+        return orig(self, *a, **kw)
+
+    monkeypatch.setattr(CompiledBarrierFilter, "filter", spy)
+    resp = VehicleResponse(0.55, 0.155, loss=0.2)
+    figures = []
+    for kernel in ("numba", "numpy"):
+        monkeypatch.setenv("SHOWCTL_KERNEL", kernel)
+        st = fly_simulated(show, response=resp, plant=VehicleResponse(0.0, 0.0), duration_s=8.0)
+        figures.append((st.min_distance_m, st.min_distance_pair, st.max_accel_m_s2))
+        if kernel == "numba":
+            assert len(seen) == 160  # every tick
+    assert len(seen) == 160  # numpy: none
+    assert figures[0] == figures[1]
+    limits = controller_from_show(show).params.limits
+    params = barrier_params(keep_m=1.0, max_accel_m_s2=A_MAX)
+    monkeypatch.setenv("SHOWCTL_KERNEL", "numba")
+    assert type(CommandedState(3, limits, barrier=params).filter) is CompiledBarrierFilter
+    monkeypatch.setenv("SHOWCTL_KERNEL", "numpy")
+    assert type(CommandedState(3, limits, barrier=params).filter) is BarrierFilter
