@@ -90,24 +90,22 @@ def preflight_cmd(
     ] = None,
 ) -> None:
     """Check a show (and optionally its vehicles) before arming; exit 1 on any finding."""
-    report = run_preflight(
+    report, show = _preflight(
         show_path, trials=trials, seed=seed, dt_s=dt, sim=not no_sim, udp=udp or [],
         tcp=tcp or [], flavor=flavor, signing_key=signing_key, timeout_s=timeout,
         echo=lambda s: typer.echo(s, err=True), workers=workers, scheduler=scheduler,
     )
     from showctl.outputs import write_json
     from showctl.preflight.report import format_report
-    from showctl.show import load_show
 
-    show = load_show(show_path)
     if json_out is not None:
         write_json(json_out, report.as_dict())
     if report_out is not None:
         from showctl.outputs import atomic_output
-        from showctl.render.replay import load_replay
+        from showctl.render.replay import replay_from_show
         from showctl.viewer import report_html
 
-        replay, _ = load_replay(show_path)
+        replay = replay_from_show(show)  # the show loaded once, for the checks and the page
         with atomic_output(report_out, "w") as fh:
             fh.write(report_html(report, replay, show))
     typer.echo(format_report(report, show))
@@ -145,6 +143,30 @@ def run_preflight(
     ``workers``/``scheduler`` run the Monte Carlo trials on dask.distributed
     (:class:`showctl.dist.Cluster`); the findings are the same.
     """
+    return _preflight(
+        show_path, trials=trials, seed=seed, dt_s=dt_s, sim=sim, udp=udp, tcp=tcp,
+        flavor=flavor, signing_key=signing_key, timeout_s=timeout_s, echo=echo,
+        workers=workers, scheduler=scheduler)[0]
+
+
+def _preflight(
+    show_path: Path,
+    *,
+    trials: int,
+    seed: int,
+    dt_s: float,
+    sim: bool,
+    udp: Sequence[str],
+    tcp: Sequence[str],
+    flavor: str,
+    signing_key: str | None,
+    timeout_s: float,
+    echo: Any,
+    workers: int | None,
+    scheduler: str | None,
+) -> tuple[Any, Any]:
+    """:func:`run_preflight`, returning ``(report, show)``: the show file is loaded once, and
+    the command renders its table (and its HTML page) from the same show."""
     from showctl.dist import Cluster
     from showctl.link.autopilots import FLAVORS
     from showctl.preflight import closed_loop_checks, live_checks, static_checks
@@ -194,7 +216,7 @@ def run_preflight(
         if sim:  # the layered return's heights come from the simulated flight
             report.extend(_failsafe_live(show, found, reports, udp=udp, tcp=tcp, flavor=flavor,
                                          signing_key=signing_key, timeout_s=timeout_s))
-    return report
+    return report, show
 
 
 def _failsafe_live(show: Any, found: Any, reports: dict[str, Any], **link: Any) -> Any:
