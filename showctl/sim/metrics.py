@@ -528,17 +528,53 @@ class StepSeparation:
 def step_separation(
     pos_enu_m: np.ndarray, vel_enu_m_s: np.ndarray, zone_m: float
 ) -> StepSeparation:
-    """The closest pair of a frame and the pairs within ``zone_m`` (m) of each other."""
+    """The closest pair of a frame and the pairs within ``zone_m`` (m) of each other.
+
+    With the numba kernel (:func:`showctl.kernel.kernel_name`) both come from the compiled
+    cell grid (:func:`showctl.kernel.separation.closest_and_zone`), else, and for a domain too
+    sparse for the grid, from the KD-tree (:func:`showctl.geometry.min_pair_distance`,
+    :func:`showctl.geometry.close_pairs`): the same pairs and distances; of equally close
+    pairs the grid names the lowest ``(i, j)``.
+    """
     pos = np.asarray(pos_enu_m, dtype=float)
-    closest = min_pair_distance(pos)
     none = np.zeros(0)
+    found = _separation_compiled(pos, zone_m)
+    if found is not None:
+        closest, pr = found
+    else:
+        closest = min_pair_distance(pos)
+        pr = None
     if closest is None or closest.distance_m > zone_m:
         return StepSeparation(closest, np.zeros((0, 2), dtype=np.int64), none, none)
-    pr = close_pairs(pos, zone_m)
+    if pr is None:
+        pr = close_pairs(pos, zone_m)
     vel = np.asarray(vel_enu_m_s, dtype=float)
     dist = pair_distances(pos, pr)
     vc = closing_speed(pos[pr[:, 0]] - pos[pr[:, 1]], vel[pr[:, 0]] - vel[pr[:, 1]])
     return StepSeparation(closest, pr, dist, vc)
+
+
+def _separation_compiled(pos: np.ndarray, zone_m: float
+                         ) -> tuple[PairDistance | None, np.ndarray] | None:
+    """``(closest, pairs within zone_m, sorted)`` from the compiled grid, or None when the
+    kernel is numpy or the grid declines (a sparse domain, a zone that is not a positive
+    finite distance, positions that are not ``(N, 3)``)."""
+    from showctl.kernel import use_numba
+
+    if pos.ndim != 2 or pos.shape[1] != 3 or not use_numba():
+        return None
+    n = pos.shape[0]
+    if n < 2:
+        return None, np.zeros((0, 2), dtype=np.int64)
+    from showctl.kernel.separation import closest_and_zone
+
+    dist, i, j, zi, zj, ok = closest_and_zone(np.ascontiguousarray(pos), float(zone_m))
+    if not ok:
+        return None
+    pr = np.stack([zi, zj], axis=1)
+    if len(pr) > 1:
+        pr = pr[np.lexsort((zj, zi))]  # close_pairs' order
+    return PairDistance(distance_m=float(dist), i=int(i), j=int(j)), pr
 
 
 def compute_metrics(

@@ -269,3 +269,45 @@ def test_reference_in_place(name: str, t: float) -> None:
              *got)
     for a, b in zip(ref.state(float(t)), got, strict=True):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(0, 300), seed=st.integers(0, 10_000),
+       box=st.sampled_from([0.0, 4.0, 40.0, 400.0, 1e5]), zone=st.sampled_from([0.5, 3.0]),
+       kind=st.sampled_from(["uniform", "grid", "pair"]))
+def test_step_separation_compiled_is_the_kdtree(n: int, seed: int, box: float, zone: float,
+                                                kind: str) -> None:
+    # preflight's closed-loop monitor: the closest pair and the pairs within the zone (with
+    # distances and closing speeds) from the compiled cell grid, against the KD-tree's;
+    # a rigid grid has many equally close pairs, "pair" puts two drones 1e-3 m apart
+    from showctl.sim.metrics import _separation_compiled, step_separation
+
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0.0, box, (n, 3))
+    if kind == "grid" and n:
+        side = math.ceil(n ** (1 / 3))
+        g = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+        pos = g[:n] * max(box, 1.0) / side
+    elif kind == "pair" and n >= 2:
+        pos[1] = pos[0] + [1e-3, 0.0, 0.0]
+    vel = rng.normal(0.0, 2.0, (n, 3))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SHOWCTL_KERNEL", "numpy")
+        ref = step_separation(pos, vel, zone)
+        mp.setenv("SHOWCTL_KERNEL", "numba")
+        got = step_separation(pos, vel, zone)
+        ran = _separation_compiled(pos, zone) is not None
+    spread = float(np.ptp(pos, axis=0).max()) if n else 0.0
+    # the grid declines only a domain too sparse for it (the KD-tree answers then)
+    assert ran or (spread / zone + 1.0) ** 3 > 64 * n + 64
+    if ref.closest is None:
+        assert got.closest is None
+    else:
+        assert got.closest is not None
+        assert got.closest.distance_m == pytest.approx(ref.closest.distance_m, abs=1e-12)
+        a, b = got.closest.i, got.closest.j
+        d = float(np.linalg.norm(pos[a] - pos[b]))
+        assert a < b and d == pytest.approx(ref.closest.distance_m, abs=1e-12)
+    assert np.array_equal(got.pairs, ref.pairs)
+    np.testing.assert_allclose(got.distance_m, ref.distance_m, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.closing_speed_m_s, ref.closing_speed_m_s, rtol=0, atol=1e-12)
