@@ -33,9 +33,12 @@ def run_import(*, source: Path, out: Path, tol_m: float = 0.005) -> str:
     im = import_show(source, tol_m=tol_m)
     header = (f"Imported from the Skybrush show {source.name} by showctl import.\n"
               f"Positions within {im.max_error_m * 1000:.2f} mm of the Skybrush trajectories at "
-              f"{im.samples} sample times; colours as keys.")
+              f"{im.samples} sample times; colours as keys"
+              + (f", {im.blinks} of them blinking." if im.blinks else "."))
     dump_show_yaml(im.data, out, header)
-    return (f"{out}: {im.show.n} drones, {im.keyframes} keyframes, {im.light_keys} light keys, "
+    blinks = f" ({im.blinks} blinking)" if im.blinks else ""
+    return (f"{out}: {im.show.n} drones, {im.keyframes} keyframes, {im.light_keys} light keys"
+            f"{blinks}, "
             f"{im.show.duration_s:g} s; largest position deviation {im.max_error_m * 1000:.2f} mm "
             f"at {im.samples} samples")
 

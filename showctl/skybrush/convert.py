@@ -6,7 +6,8 @@
   unless every drone starts above its home: then the lowest first position is lifted by
   ``altitude_m`` and the offsets start at z = 0 there, as in showctl's own shows;
 * ``lights``: keys with one colour per drone where drones differ (see
-  :func:`showctl.skybrush.lights.keys_from_pieces`);
+  :func:`showctl.skybrush.lights.keys_from_pieces`), periodic on/off runs as blink keys (see
+  :mod:`showctl.skybrush.blinks`);
 * ``origin``: the Skybrush location, ``heading_deg`` its orientation (see
   :mod:`showctl.skybrush.frames`);
 * ``graph``: ``knn`` (k = 6, undirected); ``controller``: gains designed (``gains: auto``),
@@ -24,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from showctl.show import Show, load_show_dict
+from showctl.skybrush.blinks import keys_with_blinks
 from showctl.skybrush.keyframes import fit_keyframes
-from showctl.skybrush.lights import keys_from_pieces
 from showctl.skybrush.model import SkybrushShow
 
 DEFAULT_TOL_M = 0.005
@@ -59,6 +60,9 @@ class Imported:
         m (measured on the validated show).
     samples
         Number of sample times checked.
+    blinks
+        Light keys written as blinks (recognised in the light programs, see
+        :mod:`showctl.skybrush.blinks`).
     """
 
     data: dict[str, Any]
@@ -67,6 +71,7 @@ class Imported:
     light_keys: int
     max_error_m: float
     samples: int
+    blinks: int = 0
 
 
 def _rows(a: np.ndarray, nd: int = 4) -> list[list[float]]:
@@ -104,7 +109,7 @@ def to_show_file(sb: SkybrushShow, *, tol_m: float = DEFAULT_TOL_M) -> Imported:
             entry["hold_s"] = round(float(kf.hold_s[k]), 6)
         entry["offsets"] = _rows(offsets[k])
         formations.append(entry)
-    keys = keys_from_pieces(list(sb.lights))
+    keys, blinks = keys_with_blinks(list(sb.lights), duration, sb.light_frame_s)
     lights = []
     for key in keys:
         if key.t_s > duration + 1e-9:
@@ -112,6 +117,9 @@ def to_show_file(sb: SkybrushShow, *, tol_m: float = DEFAULT_TOL_M) -> Imported:
         e: dict[str, Any] = {"t": round(key.t_s, 6), "rgb": _rgb(key.rgb)}
         if key.fade_s > 0:
             e["fade_s"] = round(key.fade_s, 6)
+        if key.blink_period_s > 0:
+            e["blink"] = {"period_s": round(key.blink_period_s, 6),
+                          "on_s": round(key.blink_on_s, 6)}
         lights.append(e)
     safety: dict[str, Any] = {}
     for name, value in sb.validation.items():
@@ -152,4 +160,4 @@ def to_show_file(sb: SkybrushShow, *, tol_m: float = DEFAULT_TOL_M) -> Imported:
             hc, _, _ = show.reference.sample(chunk)
             err = max(err, float(np.max(np.linalg.norm(hc + up - sb.exact(chunk), axis=-1))))
         checked += len(fine)
-    return Imported(data, show, len(formations), len(lights), err, checked)
+    return Imported(data, show, len(formations), len(lights), err, checked, blinks)

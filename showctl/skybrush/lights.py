@@ -156,7 +156,10 @@ def _varuint(value: int) -> bytes:
 
 def frame_of(t_s: float) -> int:
     """The frame (20 ms) a piece boundary at ``t_s`` is written at: the nearest one on the grid,
-    else the neighbour that keeps every :data:`SAMPLE_S` sample on its side of the boundary."""
+    else the neighbour that keeps every :data:`SAMPLE_S` sample on its side of the boundary,
+    else the nearest, a boundary half-way (to 1e-6 frame) going to the later frame, so that the
+    edges of a blink whose times are all half-way (10 ms times: ``t: auto``) move alike and stay
+    periodic in the file."""
     f = float(t_s) * FPS
     r = round(f)
     if abs(f - r) < 1e-6:
@@ -166,7 +169,7 @@ def frame_of(t_s: float) -> int:
     s = math.ceil(lo / step - 1e-9) * step  # the first sample at or after frame lo
     if s <= hi + 1e-9:  # a sample in [lo, hi]: before the boundary it must stay before
         return int(hi if s < f else lo)
-    return int(r)
+    return int(math.floor(f + 0.5 + 1e-6))
 
 
 TIE_MARGIN = 0.05
@@ -283,12 +286,15 @@ def encode(p: LightPieces, colour_at: ColourAt | None = None,
 
 
 def lights_from_keys(keys: list[LightKey]) -> Lights:
-    """The :class:`Lights` an imported show gets from ``keys`` (times and fades to 1 us, as the
-    importer writes them)."""
+    """The :class:`Lights` an imported show gets from ``keys`` (times, fades and blinks to 1 us,
+    as the importer writes them)."""
+    blinks = any(k.blink_period_s > 0 for k in keys)
     return Lights(
         np.asarray([round(k.t_s, 6) for k in keys]),
         np.asarray([round(k.fade_s, 6) for k in keys]),
         np.stack([np.asarray(k.rgb, dtype=float) for k in keys]),
+        np.asarray([round(k.blink_period_s, 6) for k in keys]) if blinks else None,
+        np.asarray([round(k.blink_on_s, 6) for k in keys]) if blinks else None,
     )
 
 
@@ -537,11 +543,14 @@ def pieces_from_samples(t_s: np.ndarray, rgb: np.ndarray) -> LightPieces:
 @dataclass(frozen=True)
 class LightKey:
     """One showctl ``lights:`` key: colours ``rgb (N, 3)`` reached at ``t_s`` after a linear
-    fade of ``fade_s``."""
+    fade of ``fade_s``; blinking from it until the next key when ``blink_period_s`` > 0 (lit
+    ``blink_on_s`` at the start of every period, black for the rest; s)."""
 
     t_s: float
     rgb: np.ndarray
     fade_s: float
+    blink_period_s: float = 0.0
+    blink_on_s: float = 0.0
 
 
 def keys_from_pieces(pieces: list[LightPieces]) -> list[LightKey]:

@@ -56,6 +56,9 @@ class SkybrushShow:
         Points checked inside every sample interval when fitting (0: the samples are the data).
     exact
         ``f(t (T,)) -> (T, N, 3)`` the positions between samples too (None: only samples).
+    light_frame_s
+        The light programs' time step, s (1/50 for ``.skyc``: its edges may have been moved
+        to that grid by the export; None: exact times, as a CSV's rows).
     """
 
     source: str
@@ -71,6 +74,7 @@ class SkybrushShow:
     duration_s: float = 0.0
     between: int = 0
     exact: Callable[[np.ndarray], np.ndarray] | None = None
+    light_frame_s: float | None = None
 
 
 def merge_times(times: np.ndarray, min_gap_s: float = 0.002) -> np.ndarray:

@@ -266,7 +266,7 @@ def read_skyc(path: str | os.PathLike[str]) -> SkybrushShow:
         t_s=t, pos_enu_m=skybrush_to_show(pos_sb), static=static, lights=tuple(pieces),
         origin=_origin(ar.resolve(doc.get("environment"), "show.json", "environment"),
                        f"{w}: environment"),
-        validation=validation, duration_s=float(duration), between=3,
+        validation=validation, duration_s=float(duration), between=3, light_frame_s=1.0 / L.FPS,
         exact=lambda tt: skybrush_to_show(np.stack([tr.positions(tt) for tr in trajs], axis=1)),
     )
 

@@ -60,7 +60,7 @@ def roundtrip(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     code, so, se = cli("export", str(src), "--format", "skyc", "--out", str(out))
     assert code == 0, se
     yml = tmp / "back.yaml"
-    code, _, se = cli("import", str(out), "--out", str(yml))
+    code, imported, se = cli("import", str(out), "--out", str(yml))
     assert code == 0, se
     assert cli("validate", str(yml))[0] == 0
     with zipfile.ZipFile(out) as z:
@@ -69,7 +69,16 @@ def roundtrip(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
         for d in doc["swarm"]["drones"]:
             ref = d["settings"]["lights"]["$ref"].removeprefix("./")
             programs.append(base64.b64decode(json.loads(z.read(ref))["data"]))
-    return {"a": load_show(src), "b": load_show(yml), "message": so, "programs": programs}
+    return {"a": load_show(src), "b": load_show(yml), "message": so, "programs": programs,
+            "yaml": yml, "skyc": out, "tmp": tmp, "import_message": imported}
+
+
+def _programs(skyc: Path) -> list[bytes]:
+    with zipfile.ZipFile(skyc) as z:
+        doc = json.loads(z.read("show.json"))
+        return [base64.b64decode(json.loads(z.read(
+            d["settings"]["lights"]["$ref"].removeprefix("./")))["data"])
+            for d in doc["swarm"]["drones"]]
 
 
 def test_same_colours_at_every_quarter_second(roundtrip):
@@ -102,6 +111,42 @@ def test_same_colours_at_every_blink_edge(roundtrip):
             np.testing.assert_array_equal((b.lights.rgb(e + d) == 0).all(axis=-1), dark)
 
 
+def test_import_writes_the_blinks_back_as_blinks(roundtrip):
+    """The programs' periodic on/off runs come back as the show's own blink keys: the same keys,
+    times, fades and blinks as the file exported (8 keys, not one step key per edge); the blink
+    off the grid (12.345 s, 0.3 s / 0.13 s) with the times the file plays it at (its edges on
+    the 20 ms frames: 12.34 s, lit 0.14 s)."""
+    import yaml
+
+    keys = yaml.safe_load(Path(roundtrip["yaml"]).read_text(encoding="utf-8"))["lights"]
+    want = yaml.safe_load(LIGHTS)["lights"]
+    assert len(keys) == len(want)
+    for got, w in zip(keys, want, strict=True):
+        if w["t"] == 12.345:
+            assert got["blink"]["period_s"] == 0.3 and got["t"] == 12.34
+            assert got["blink"]["on_s"] == 0.14
+            continue
+        assert got["t"] == w["t"] and got.get("fade_s", 0) == w.get("fade_s", 0), (got, w)
+        assert got.get("blink") == w.get("blink"), (got, w)
+        assert got["rgb"] == w["rgb"], (got, w)
+    assert "4 blinking" in roundtrip["import_message"]
+
+
+def test_export_import_export_is_stable(roundtrip):
+    """The imported show exports to the very same light programs, and imports again to the
+    very same keys."""
+    tmp = roundtrip["tmp"]
+    again = tmp / "again.skyc"
+    assert cli("export", str(roundtrip["yaml"]), "--format", "skyc", "--out", str(again))[0] == 0
+    assert _programs(again) == roundtrip["programs"]
+    yml2 = tmp / "again.yaml"
+    assert cli("import", str(again), "--out", str(yml2))[0] == 0
+    import yaml
+
+    first = yaml.safe_load(Path(roundtrip["yaml"]).read_text(encoding="utf-8"))["lights"]
+    assert yaml.safe_load(yml2.read_text(encoding="utf-8"))["lights"] == first
+
+
 def test_bytecode_blinks_frame_by_frame(roundtrip):
     """The programs themselves: 3-7 s lit 25 frames, dark 25 frames, in the show's colour."""
     p = decode(roundtrip["programs"][0], "drone 1", 25.0)
@@ -118,7 +163,8 @@ def test_bytecode_blinks_frame_by_frame(roundtrip):
     (3.0, 150),      # on the grid: exact
     (0.245, 12),     # 12.25 frames: the 0.25 s sample (12.5) after it stays after
     (0.255, 13),     # 12.75 frames: the sample before it stays before
-    (0.33, 16),      # no sample within a frame: the nearest
+    (0.334, 17),     # no sample within a frame: the nearest
+    (0.33, 17),      # 16.5 frames, no sample: half-way goes to the later frame, as all alike
 ])
 def test_frame_rounding_keeps_the_samples(t_s, frame):
     assert frame_of(t_s) == frame
@@ -141,3 +187,11 @@ def test_shipped_show_with_planned_times_blinks_and_content_colours(tmp_path: Pa
     assert any(abs(t * FPS - round(t * FPS)) > 1e-6 for t in a.lights.times_s.tolist())
     t = np.arange(0.0, a.duration_s + 1e-9, 0.25)
     np.testing.assert_array_equal(colours(b, t), colours(a, t))
+    # the gradient blink comes back as one blink key (58.02 s, 0.5 s / 0.25 s: its fall at
+    # 10 ms times, written at frames, snapped back), ended by the fade to white at 123.07 s
+    assert b.lights is not None and b.lights.blink_period_s is not None
+    k = int(np.flatnonzero(b.lights.blink_period_s > 0)[0])
+    assert np.count_nonzero(b.lights.blink_period_s > 0) == 1
+    assert (b.lights.times_s[k], b.lights.blink_period_s[k], b.lights.blink_on_s[k]) == \
+        (58.02, 0.5, 0.25)
+    assert (b.lights.times_s[k + 1], b.lights.fade_s[k + 1]) == (123.07, 3.0)

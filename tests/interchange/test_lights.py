@@ -62,3 +62,48 @@ def test_keys_from_staggered_drones() -> None:
         got = lights.rgb(float(t)).astype(int)
         want = np.rint([_colour(a, t), _colour(b, t)]).astype(int)
         assert np.max(np.abs(got - want)) <= 1, (t, got, want)
+
+
+def _steps(rows: list[tuple[float, list[int]]], end_s: float) -> LightPieces:
+    """One drone's steady colours: each ``(from, rgb)`` held until the next (or ``end_s``)."""
+    t = np.array([r[0] for r in rows] + [end_s])
+    rgb = np.array([r[1] for r in rows] + [rows[-1][1]], dtype=float)
+    return pieces_from_samples(t, rgb)
+
+
+def _blink_rows(t0: float, period: float, on: float, count: int, rgb: list[int]
+                ) -> list[tuple[float, list[int]]]:
+    rows: list[tuple[float, list[int]]] = []
+    for m in range(count):
+        rows += [(t0 + m * period, rgb), (t0 + m * period + on, [0, 0, 0])]
+    return rows
+
+
+def test_blinks_found_exactly_on_a_millisecond_grid() -> None:
+    """A CSV-like program (exact ms edges, no frame grid): 3 periods of 0.4 s lit 0.15 s after a
+    white second, then steady red: one blink key at 1 s, ended by the red key at 2.2 s."""
+    from showctl.skybrush.blinks import keys_with_blinks
+
+    white, yellow, red = [255, 255, 255], [255, 200, 0], [255, 0, 0]
+    rows = [(0.0, white), *_blink_rows(1.0, 0.4, 0.15, 3, yellow), (2.2, red)]
+    keys, blinks = keys_with_blinks([_steps(rows, 4.0)], 4.0)
+    assert blinks == 1
+    got = [(k.t_s, k.fade_s, k.blink_period_s, k.blink_on_s, k.rgb[0].tolist()) for k in keys]
+    assert got == [(0.0, 0.0, 0.0, 0.0, white), (1.0, 0.0, 0.4, 0.15, yellow),
+                   (2.2, 0.0, 0.0, 0.0, red)]
+
+
+@pytest.mark.parametrize("rows", [
+    _blink_rows(1.0, 0.4, 0.15, 2, [255, 200, 0]),                      # two periods only
+    [(1.0, [9, 9, 9]), (1.15, [0, 0, 0]), (1.4, [9, 9, 9]), (1.55, [0, 0, 0]),
+     (1.85, [9, 9, 9]), (2.0, [0, 0, 0]), (2.2, [9, 9, 9]), (2.35, [0, 0, 0])],  # irregular
+])
+def test_no_blink_without_a_regular_run(rows) -> None:
+    """Fewer than three periods, or dark gaps not evenly spaced: plain step keys."""
+    from showctl.skybrush.blinks import keys_with_blinks
+
+    p = _steps([(0.0, [255, 255, 255]), *rows, (3.0, [1, 2, 3])], 4.0)
+    keys, blinks = keys_with_blinks([p], 4.0)
+    assert blinks == 0
+    assert [k.t_s for k in keys] == [k.t_s for k in keys_from_pieces([p])]
+    assert all(k.blink_period_s == 0 for k in keys)
