@@ -222,12 +222,18 @@ def _tick(tq: float, dt: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarra
         if not thr <= r_cover:
             return 1, thr, 0
     ref_into(tq, kt, hold, off, mot, amp, cph, sph, h, hd, hdd)
-    for r in range(n):
-        for ax in range(3):
-            v = k1 * (pos[r, ax] - h[r, ax]) + k2 * (vel[r, ax] - hd[r, ax])
-            if has_k3:
-                v = v + k3 * z[r, ax]
-            x[r, ax] = v
+    pf = pos.reshape(-1)  # flat (3 N,) rows: a loop the compiler vectorises
+    vf = vel.reshape(-1)
+    hf = h.reshape(-1)
+    hdf = hd.reshape(-1)
+    xf = x.reshape(-1)
+    if has_k3:
+        zf = z.reshape(-1)
+        for q in range(3 * n):
+            xf[q] = k1 * (pf[q] - hf[q]) + k2 * (vf[q] - hdf[q]) + k3 * zf[q]
+    else:
+        for q in range(3 * n):
+            xf[q] = k1 * (pf[q] - hf[q]) + k2 * (vf[q] - hdf[q])
     consensus_into(indptr, indices, data, x, uc)
     # the first frame: every candidate (the reference takes every listed pair then)
     sel_thr = math.inf if first else thr

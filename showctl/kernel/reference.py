@@ -47,12 +47,16 @@ def ref_into(tq: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarray, mot: 
     """
     n = off.shape[1]
     nk = kt.shape[0]
+    # the keyframe part over the flat (3 N,) rows (C order): loops the compiler vectorises
+    hf = h.reshape(-1)
+    hdf = hd.reshape(-1)
+    hddf = hdd.reshape(-1)
     if nk == 1:
-        for r in range(n):
-            for ax in range(3):
-                h[r, ax] = off[0, r, ax]
-                hd[r, ax] = 0.0
-                hdd[r, ax] = 0.0
+        o0 = off[0].reshape(-1)
+        for q in range(3 * n):
+            hf[q] = o0[q]
+            hdf[q] = 0.0
+            hddf[q] = 0.0
     else:
         k = np.searchsorted(kt, tq, side="right") - 1
         k = min(max(k, 0), nk - 2)
@@ -61,12 +65,13 @@ def ref_into(tq: float, kt: np.ndarray, hold: np.ndarray, off: np.ndarray, mot: 
         s, ds, dds = _min_jerk((tq - t0) / span)
         g1 = ds / span
         g2 = dds / (span * span)
-        for r in range(n):
-            for ax in range(3):
-                dl = off[k + 1, r, ax] - off[k, r, ax]
-                h[r, ax] = off[k, r, ax] + s * dl
-                hd[r, ax] = g1 * dl
-                hdd[r, ax] = g2 * dl
+        o0 = off[k].reshape(-1)
+        o1 = off[k + 1].reshape(-1)
+        for q in range(3 * n):
+            dl = o1[q] - o0[q]
+            hf[q] = o0[q] + s * dl
+            hdf[q] = g1 * dl
+            hddf[q] = g2 * dl
     for mi in range(mot.shape[0]):
         period, ts0, ts1, ramp = mot[mi, 0], mot[mi, 1], mot[mi, 2], mot[mi, 3]
         w = 2.0 * np.pi / period
