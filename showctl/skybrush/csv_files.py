@@ -23,7 +23,7 @@ from showctl.outputs import atomic_output, current_umask
 from showctl.show import Show
 from showctl.skybrush.errors import InterchangeError
 from showctl.skybrush.frames import skybrush_to_show
-from showctl.skybrush.lights import LightPieces, pieces_from_samples
+from showctl.skybrush.lights import LightPieces, pieces_from_lights, pieces_from_samples
 from showctl.skybrush.model import SkybrushShow
 from showctl.skybrush.skyc import drone_names, flown_sampler
 
@@ -62,7 +62,7 @@ def _parse(text: str, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             raise InterchangeError(f"{where}:{ln}: expected numbers, got {bad[:30]!r}") from None
         if not all(np.isfinite(vals)):
             raise InterchangeError(f"{where}:{ln}: expected finite numbers")
-        t = vals[0] * scale
+        t = vals[0] / 1000.0 if scale != 1.0 else vals[0]  # ms / 1000: the double nearest
         if times and t <= times[-1]:
             raise InterchangeError(
                 f"{where}:{ln}: expected times strictly increasing, got {cells[0]} after a later "
@@ -145,6 +145,22 @@ def read_csv(path: str | os.PathLike[str]) -> SkybrushShow:
     )
 
 
+def colour_edges_ms(show: Show) -> np.ndarray:
+    """Every instant some drone's colour jumps (a step key, a blink edge) on ``[0, duration]``,
+    as the first whole millisecond at or after it (from it on the row has the new colour)."""
+    if show.lights is None:
+        return np.zeros(0)
+    dur = float(show.duration_s)
+    bounds = []
+    for p in pieces_from_lights(show.lights, show.n, dur):
+        left, right = p.limits(p.start_s)
+        jump = np.any(np.abs(left - right) > 1e-9, axis=1)
+        bounds.append(p.start_s[jump])
+    t = np.unique(np.concatenate(bounds)) if bounds else np.zeros(0)
+    ms = np.ceil(np.round(t * 1000.0, 6))
+    return np.unique(ms[(ms >= 0) & (ms <= round(dur * 1000.0))])
+
+
 @dataclass(frozen=True)
 class CsvExport:
     """What :func:`write_csv` wrote: the directory (or ZIP), drones, rows per drone."""
@@ -155,17 +171,20 @@ class CsvExport:
 
 
 def write_csv(path: str | os.PathLike[str], show: Show, *, fps: float = 4.0) -> CsvExport:
-    """Write ``show``'s flown positions and colours as Skybrush CSV, sampled at ``fps``.
+    """Write ``show``'s flown positions and colours as Skybrush CSV, sampled at ``fps`` and at
+    every colour edge (:func:`colour_edges_ms`: a row there keeps a blink's or a step's edge,
+    which a reader holds each row's colour from).
 
     ``path`` ending in ``.zip``: one ZIP of the files (as Skybrush Studio exchanges them);
     otherwise a new (or empty) directory, created atomically. Times are integer ms, positions
-    Skybrush's frame to 0.1 mm, colours the show's colours at each sample.
+    Skybrush's frame to 0.1 mm (the flown positions at each row's instant), colours the show's
+    colours at each row.
     """
     target = Path(path)
     dur = float(show.duration_s)
     step_ms = 1000.0 / fps
-    t_ms = np.unique(np.append(np.round(np.arange(0.0, dur * 1000.0 + 1e-6, step_ms)),
-                               round(dur * 1000.0)))
+    t_ms = np.unique(np.concatenate([np.round(np.arange(0.0, dur * 1000.0 + 1e-6, step_ms)),
+                                     [round(dur * 1000.0)], colour_edges_ms(show)]))
     t = t_ms / 1000.0
     pos, _ = flown_sampler(show)(t)
     rgb = np.zeros((len(t), show.n, 3), dtype=int)

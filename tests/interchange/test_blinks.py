@@ -195,3 +195,39 @@ def test_shipped_show_with_planned_times_blinks_and_content_colours(tmp_path: Pa
     assert (b.lights.times_s[k], b.lights.blink_period_s[k], b.lights.blink_on_s[k]) == \
         (58.02, 0.5, 0.25)
     assert (b.lights.times_s[k + 1], b.lights.fade_s[k + 1]) == (123.07, 3.0)
+
+
+def test_csv_keeps_every_blink_edge_both_ways(tmp_path: Path):
+    """Skybrush CSV rows carry their own times (Skybrush Studio's importer reads each row's
+    timestamp and holds its colour until the next row), so the export adds a row at every
+    colour edge, with the flown position at that instant: the import gets every edge exactly
+    (to the ms; these are on it) and writes the four blinks back as the show's own keys."""
+    import yaml
+
+    from showctl.skybrush.skyc import flown_sampler
+
+    src = tmp_path / "blinks.yaml"
+    src.write_text(SMALL_SHOW[: SMALL_SHOW.index("lights:")] + LIGHTS, encoding="utf-8")
+    out = tmp_path / "csv"
+    assert cli("export", str(src), "--format", "csv", "--out", str(out))[0] == 0
+    rows = np.loadtxt(out / "drone_002.csv", delimiter=",", skiprows=1)
+    a = load_show(src)
+    t_ms = rows[:, 0]
+    for e, _ in _edges():
+        assert round(e * 1000) in t_ms, e
+    pos, _ = flown_sampler(a)(t_ms / 1000.0)
+    np.testing.assert_allclose(rows[:, 1:4], pos[:, 1], atol=6e-5)
+    yml = tmp_path / "back.yaml"
+    code, so, se = cli("import", str(out), "--out", str(yml))
+    assert code == 0, se
+    assert "(4 blinking)" in so
+    b = load_show(yml)
+    keys = yaml.safe_load(yml.read_text(encoding="utf-8"))["lights"]
+    blinks = [(k["t"], k["blink"]["period_s"], k["blink"]["on_s"]) for k in keys if "blink" in k]
+    assert blinks == [(t0, p, on) for t0, _, p, on in BLINKS]
+    t = np.arange(0.0, a.duration_s + 1e-9, 0.25)
+    np.testing.assert_array_equal(colours(b, t), colours(a, t))
+    for e, off in _edges():
+        for x in (e, e + 0.001, e - 0.001):
+            np.testing.assert_array_equal(b.lights.rgb(x), a.lights.rgb(x), err_msg=str(x))
+        assert (b.lights.rgb(e) == 0).all() == off or (a.lights.rgb(e) == 0).all()
