@@ -48,6 +48,39 @@ def dense_diameter(e: np.ndarray) -> float:
 
 
 @njit
+def _sort_by_decreasing(idx: np.ndarray, key: np.ndarray) -> None:
+    """Sort the indices ``idx`` in place by decreasing ``key[idx]`` (a heapsort: ``O(P log
+    P)``, and a few lines to compile where ``np.argsort`` brought numba's quicksort, about
+    5 s of the first run's compilation)."""
+    m = idx.shape[0]
+    for start in range(m // 2 - 1, -1, -1):
+        _sift(idx, key, start, m)
+    for end in range(m - 1, 0, -1):
+        t = idx[0]
+        idx[0] = idx[end]
+        idx[end] = t
+        _sift(idx, key, 0, end)
+
+
+@njit
+def _sift(idx: np.ndarray, key: np.ndarray, root: int, end: int) -> None:
+    """Sift ``idx[root]`` down the min-heap (by ``key``) of ``idx[:end]``."""
+    while True:
+        child = 2 * root + 1
+        if child >= end:
+            return
+        if child + 1 < end and key[idx[child + 1]] < key[idx[child]]:
+            child += 1
+        if key[idx[child]] < key[idx[root]]:
+            t = idx[root]
+            idx[root] = idx[child]
+            idx[child] = t
+            root = child
+        else:
+            return
+
+
+@njit
 def diameter(e: np.ndarray) -> float:
     """``max_ij |e_i - e_j|``, exact, for any N without the all-pairs cost in practice.
 
@@ -104,8 +137,8 @@ def diameter(e: np.ndarray) -> float:
         if rad[r] + rtop >= best * (1.0 - 1e-12):
             keep[nk] = r
             nk += 1
-    sub = keep[:nk]
-    order = sub[np.argsort(-rad[sub])]
+    order = keep[:nk].copy()
+    _sort_by_decreasing(order, rad)
     n = nk
     for a in range(n):
         i = order[a]
