@@ -455,6 +455,8 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
     tan = np.empty((n, 3))
     count = np.empty(n, dtype=np.int64)
     av = np.zeros(5)
+    # False, as a value numba cannot fold: the literal would compile a second _pair_pass
+    no_law = n < 0
     nsel = 0
     step_min = math.inf
     need = 0.0
@@ -468,7 +470,7 @@ def monitor_frame(pos: np.ndarray, prev: np.ndarray, pi: np.ndarray, pj: np.ndar
         sel = np.empty(pi.shape[0], dtype=np.int64)
         dist = np.empty(pi.shape[0])
         big_d = 2.0 * math.sqrt(fs[F_MOVED_STEP])
-        nc, dmin2 = _pair_pass(pos, pos, prev, pi, pj, False, av, rho_min, big_d, rep, tan,
+        nc, dmin2 = _pair_pass(pos, pos, prev, pi, pj, no_law, av, rho_min, big_d, rep, tan,
                                count, cand, crho2, cq2)
         thr = max(math.sqrt(dmin2), rho_min) + big_d
         if all_pairs or thr <= fs[F_RADIUS] - 2.0 * fs[F_MOVED_LIST]:
