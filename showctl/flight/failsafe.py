@@ -76,6 +76,10 @@ RTL_CLIMB_MARGIN_M = 1.0
 the firmware always climbs to it: a vehicle above its return height would return where it is)."""
 RTL_WAIT_MARGIN_S = 5.0
 """The wait over home exceeds the forecast spread of the arrivals by this much, s."""
+SWITCH_S = 4.0
+"""The time a switch of return heights (one PARAM_SET and its echo per vehicle, re-sent while
+unanswered) may take in flight, s: the forecast and the design hold a vehicle at its old or its
+new height for this long after a window starts."""
 RTL_MAX_WAIT_S = 60.0
 """Longest wait over home (ArduCopter RTL_LOIT_TIME's range is 0-60000 ms), s."""
 ARRIVED_M = 1.0
@@ -158,26 +162,80 @@ def policy_of(show: object) -> LinkLossPolicy:
 
 
 @dataclass(frozen=True)
+class RtlWindow:
+    """One window of a layered return: from ``start_s`` (show time, s; fly sends the heights
+    then) the return height of each drone above its home, ``altitudes_m`` ``(N,)`` m."""
+
+    start_s: float
+    altitudes_m: FloatArray
+
+
+@dataclass(frozen=True)
 class RtlPlan:
     """The layered return of every vehicle.
 
     Attributes
     ----------
     altitudes_m
-        ``(N,)`` return height of each drone above its home, m (show drone order).
+        ``(N,)`` return height of each drone above its home, m (show drone order): the first
+        window's, set before arming.
     land_delay_s
-        The wait over home before landing, s (every vehicle the same).
+        The wait over home before landing, s (every vehicle and window the same).
+    windows
+        Per-formation heights (empty: one set for the whole show): window ``w`` holds from its
+        ``start_s``; fly sends its heights then (PARAM_SET), and the switch may take up to
+        ``switch_s``, during which a vehicle may hold the old or the new height.
+    switch_s
+        The time a switch may take, s.
     """
 
     altitudes_m: FloatArray
     land_delay_s: float
+    windows: tuple[RtlWindow, ...] = ()
+    switch_s: float = 0.0
+
+    def window_at(self, t_s: float) -> int:
+        """The window in force at show time ``t_s`` (its switch begun), 0 without windows."""
+        w = 0
+        for k, win in enumerate(self.windows):
+            if win.start_s <= t_s + 1e-9:
+                w = k
+        return w
+
+    def heights_at(self, t_s: float) -> tuple[FloatArray, FloatArray | None]:
+        """``(new, old)``: the heights in force at ``t_s`` and, while its switch may still run,
+        the window's before (None otherwise), ``(N,)`` m."""
+        if not self.windows:
+            return self.altitudes_m, None
+        w = self.window_at(t_s)
+        new = self.windows[w].altitudes_m
+        if w > 0 and t_s < self.windows[w].start_s + self.switch_s - 1e-9:
+            return new, self.windows[w - 1].altitudes_m
+        return new, None
+
+    @property
+    def descend_m(self) -> FloatArray:
+        """``(N,)`` PX4 ``RTL_DESCEND_ALT`` per drone: its highest return height over the windows
+        (set once: a vehicle never descends over home before its wait, whichever window's height
+        it returned at; PX4 loiters at the lower of the two), m."""
+        if not self.windows:
+            return self.altitudes_m
+        out: FloatArray = np.max(np.stack([w.altitudes_m for w in self.windows]), axis=0)
+        return out
+
+    def rows(self) -> list[dict[str, object]]:
+        """The windows for a report: ``[{start_s, altitudes_m}]`` (one row without windows)."""
+        wins = self.windows or (RtlWindow(0.0, self.altitudes_m),)
+        return [{"start_s": float(w.start_s), "altitudes_m": [float(a) for a in w.altitudes_m]}
+                for w in wins]
 
 
 def rtl_altitudes_m(start_z_m: FloatArray, policy: LinkLossPolicy) -> FloatArray:
     """``(N,)`` return heights by rank of start height (the older, undesigned layering; fly now
     flies :func:`design_rtl`'s)."""
     rank = np.argsort(np.argsort(np.asarray(start_z_m, dtype=float), kind="stable"))
-    return policy.rtl_base_m + policy.rtl_step_m * rank.astype(float)
+    out: FloatArray = policy.rtl_base_m + policy.rtl_step_m * rank.astype(float)
+    return out
 
 
 def firmware_parameters(
@@ -185,17 +243,20 @@ def firmware_parameters(
     policy: LinkLossPolicy,
     rtl_altitude_m: float | None = None,
     land_delay_s: float = 0.0,
+    descend_alt_m: float | None = None,
 ) -> dict[str, float]:
     """The parameters (name -> value, the firmware's units) that make ``autopilot`` (``px4`` or
-    ``ardupilot``) carry out ``policy`` (``rtl``: this vehicle's return height above home, m, and
-    the wait over home, s); ``{}`` for an autopilot without a known failsafe."""
+    ``ardupilot``) carry out ``policy`` (``rtl``: this vehicle's return height above home, m, the
+    wait over home, s, and PX4's loiter height over home, m: None, the return height);
+    ``{}`` for an autopilot without a known failsafe."""
     rtl = policy.action == "rtl"
     out: dict[str, float]
     if autopilot == "px4":
         out = {"COM_OF_LOSS_T": policy.timeout_s, "COM_OBL_RC_ACT": 3.0 if rtl else 4.0}
         if rtl and rtl_altitude_m is not None:
             alt = float(round(rtl_altitude_m, 2))
-            out |= {"RTL_RETURN_ALT": alt, "RTL_DESCEND_ALT": alt,
+            down = alt if descend_alt_m is None else float(round(max(descend_alt_m, alt), 2))
+            out |= {"RTL_RETURN_ALT": alt, "RTL_DESCEND_ALT": down,
                     "RTL_LAND_DELAY": float(round(land_delay_s, 1)), "RTL_CONE_ANG": 0.0}
         return out
     if autopilot == "ardupilot":
@@ -213,6 +274,26 @@ def firmware_parameters(
                     "RTL_ALT_FINAL": 0.0}
         return out
     return {}
+
+
+def switched_parameters(autopilot: str, rtl_altitude_m: float) -> dict[str, float]:
+    """The parameters a window switch sends (the return height only: the wait and PX4's
+    loiter height are the same in every window), the firmware's units."""
+    if autopilot == "px4":
+        return {"RTL_RETURN_ALT": float(round(rtl_altitude_m, 2))}
+    if autopilot == "ardupilot":
+        return {"RTL_ALT": float(round(rtl_altitude_m * 100.0))}
+    return {}
+
+
+def plan_parameters(autopilot: str, policy: LinkLossPolicy, plan: RtlPlan | None,
+                    i: int) -> dict[str, float]:
+    """:func:`firmware_parameters` of drone ``i`` (0-based) before arming: the first window's
+    height, the plan's wait and loiter height."""
+    if plan is None:
+        return firmware_parameters(autopilot, policy)
+    return firmware_parameters(autopilot, policy, float(plan.altitudes_m[i]), plan.land_delay_s,
+                               float(plan.descend_m[i]))
 
 
 def reaction_s(autopilot: str, policy: LinkLossPolicy) -> float:
@@ -415,10 +496,12 @@ PAIR_BLOCK_STEPS = 4
 """:func:`_pair_minimum` bounds the motion over blocks of this many steps."""
 
 
-def _pair_minimum(q: FloatArray) -> tuple[float, int, int, int]:
+def _pair_minimum(q: FloatArray, twin: int = 0) -> tuple[float, int, int, int]:
     """The closest pair over ``(S, N, 3)``: ``(distance, step, i, j)`` (0-based; of equal
     closest pairs the first by step, then ``i``, then ``j``), as :func:`_pair_minimum_all`
-    finds it, without measuring every pair at every step.
+    finds it, without measuring every pair at every step. ``twin`` > 0: points ``i`` and
+    ``i + twin`` are two versions of one vehicle (a return under its old and its new height),
+    not a pair.
 
     The steps in blocks of :data:`PAIR_BLOCK_STEPS`; ``m_i`` how far drone ``i`` gets from
     where it is at its block's first step. A KD-tree over every block's first positions (each
@@ -433,8 +516,8 @@ def _pair_minimum(q: FloatArray) -> tuple[float, int, int, int]:
     if n < 2 or s_n == 0:
         return math.inf, 0, 0, 0
     q = np.asarray(q, dtype=np.float64)
-    if not np.all(np.isfinite(q)):
-        return _pair_minimum_all(q)
+    if not np.all(np.isfinite(q)) or (twin and n < 4):
+        return _pair_minimum_all(q, twin)
     b_n = PAIR_BLOCK_STEPS
     nb = -(-s_n // b_n)
     if nb * b_n > s_n:  # pad with the last step (a repeat never wins a tie: it comes later)
@@ -449,12 +532,22 @@ def _pair_minimum(q: FloatArray) -> tuple[float, int, int, int]:
     pts = np.concatenate([first.reshape(-1, 3) - lo,
                           np.repeat(np.arange(nb, dtype=np.float64) * slab, n)[:, None]], axis=1)
     tree = cKDTree(pts, balanced_tree=False, compact_nodes=False)
-    u = float(np.min(tree.query(pts, k=2)[0][:, 1]))
+    if twin:  # the nearest neighbour that is neither the point itself nor its twin
+        dist, nb = tree.query(pts, k=3)
+        own = np.arange(len(pts))
+        loc = own % n
+        twin_of = own - loc + np.where(loc < twin, loc + twin, loc - twin)
+        ok = (nb != own[:, None]) & (nb != twin_of[:, None])
+        u = float(np.min(np.where(ok, dist, np.inf)))
+    else:
+        u = float(np.min(tree.query(pts, k=2)[0][:, 1]))
     u = u * (1.0 + 1e-9) + 1e-12
     pairs = tree.query_pairs(u + 2.0 * float(np.max(m)), output_type="ndarray")
     a, b = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
     blk, i, j = a // n, a % n, b % n
     keep = (b // n == blk)
+    if twin:
+        keep &= (b % n) - (a % n) != twin
     blk, i, j = blk[keep], i[keep], j[keep]
     f = first[blk, i] - first[blk, j]
     near = np.sqrt(np.einsum("pk,pk->p", f, f)) <= u + m[blk, i] + m[blk, j]
@@ -467,12 +560,16 @@ def _pair_minimum(q: FloatArray) -> tuple[float, int, int, int]:
     return math.sqrt(float(d2[c[k], t[k]])), int(step[k]), int(i[c[k]]), int(j[c[k]])
 
 
-def _pair_minimum_all(q: FloatArray) -> tuple[float, int, int, int]:
+def _pair_minimum_all(q: FloatArray, twin: int = 0) -> tuple[float, int, int, int]:
     """:func:`_pair_minimum` by every pair of every step (the reference; non-finite input)."""
     s_n, n = q.shape[0], q.shape[1]
     if n < 2 or s_n == 0:
         return math.inf, 0, 0, 0
     iu, ju = np.triu_indices(n, 1)
+    if twin:
+        iu, ju = iu[ju - iu != twin], ju[ju - iu != twin]
+        if not len(iu):
+            return math.inf, 0, 0, 0
     best = (math.inf, 0, 0, 0)
     chunk = max(1, 2_000_000 // len(iu))
     for s0 in range(0, s_n, chunk):
@@ -500,30 +597,47 @@ def design_rtl(
     ceiling_m: float,
     every_s: float = 2.0,
     dt_s: float = 0.2,
+    window_starts_s: Sequence[float] = (),
+    switch_s: float = SWITCH_S,
+    start_alt_m: FloatArray | None = None,
 ) -> RtlPlan:
     """The layered return of a flight (module docstring): per-vehicle return heights and the
-    wait over home.
+    wait over home; with ``window_starts_s`` (show times, s) one set of heights per window.
 
-    Greedy, lowest first: the drones in the order of their highest point in the show; each takes
-    the lowest height of the grid ``rtl_base_m + k rtl_step_m`` (above home, at least
-    :data:`RTL_CLIMB_MARGIN_M` above its highest point, at most ``ceiling_m`` above the ground)
-    whose return (climb, leg home, hover over home), simulated for a loss every ``every_s``,
-    keeps ``keep_m`` + :data:`RTL_MARGIN_M` from the returns of every drone placed before it;
-    where none does, the height that keeps the most. The wait is the forecast spread of the
-    arrivals plus :data:`RTL_WAIT_MARGIN_S` (at most :data:`RTL_MAX_WAIT_S`).
+    Greedy, lowest first: the drones in the order of their highest point in the show (in the
+    window); each takes the lowest height of the grid ``rtl_base_m + k rtl_step_m`` (above home,
+    at least :data:`RTL_CLIMB_MARGIN_M` above that highest point, at most ``ceiling_m`` above the
+    ground) whose return (climb, leg home, hover over home), simulated for a loss every
+    ``every_s``, keeps ``keep_m`` + :data:`RTL_MARGIN_M` from the returns of every drone placed
+    before it; where none does, the height that keeps the most. The wait is the forecast spread
+    of the arrivals plus :data:`RTL_WAIT_MARGIN_S` (at most :data:`RTL_MAX_WAIT_S`).
+
+    Windows: window ``w`` runs from ``window_starts_s[w]`` (the first window from the flight's
+    start) to the next start plus ``switch_s``, the time fly allows the switch (PARAM_SET and
+    its echo) to take: for a loss while it runs each vehicle may hold its old or its new
+    height. So each window is designed over its losses through the switch that ends it, and a
+    drone's new height must also keep the distance from every other drone's return under its
+    old height, for the losses during the switch that begins its window. ``start_alt_m``
+    ``(N,)``: every window starts from these heights (e.g. the single set's) instead of the
+    greedy placement.
+
+    Then, while a pair stays closer than that, one drone of the closest pair at a time is moved
+    to the height that keeps it farthest from all the others (:func:`_repair_layers`).
     """
     fw = FIRMWARE.get(autopilot, FIRMWARE["px4"])
     t_s = np.asarray(t_s, dtype=float)
-    n = pos_m.shape[1]
+    t_end = float(t_s[-1]) if len(t_s) else 0.0
+    bounds = sorted({float(x) for x in window_starts_s if float(t_s[0]) < float(x) < t_end})
     idx = _loss_indices(t_s, every_s, None)
+    if bounds:  # every window's first moment and its switch's end are losses too
+        extra = [x + d for x in bounds for d in (0.0, switch_s)]
+        idx = np.unique(np.concatenate([idx, _loss_indices(t_s, every_s, extra)]))
     starts = np.stack([
         _until_action(pos_m[k], vel_m_s[k], autopilot, policy, a_max_m_s2, dt_s)[-1]
         for k in idx.tolist()
     ])  # (K, N, 3) at rest, where the RTL starts
     ground = np.asarray(ground_z_m, dtype=float)
     home = np.asarray(home_m, dtype=float)
-    highest = np.max(pos_m[..., 2], axis=0) - ground  # (N,) above home's ground
-    floor = np.maximum(policy.rtl_base_m, highest + RTL_CLIMB_MARGIN_M)
     top = ceiling_m - float(np.max(ground))
     step = max(policy.rtl_step_m, 0.1)
     grid = policy.rtl_base_m + step * np.arange(0, max(int((top - policy.rtl_base_m) / step), 0)
@@ -532,16 +646,76 @@ def design_rtl(
     horizon = (float(np.max(grid) - np.min(starts[..., 2] - ground)) / fw.climb_m_s
                + float(np.max(legs)) / fw.cruise_m_s + 3.0 / fw.kp_pos_per_s + 3.0)
     want = keep_m + RTL_MARGIN_M
+    t_loss = t_s[idx]
+    edges = [float(t_s[0])] + bounds + [math.inf]
+    windows: list[RtlWindow] = []
+    spread = 0.0
+    prev: tuple[npt.NDArray[np.int64], FloatArray, FloatArray] | None = None  # cols, paths, arr.
+    for w in range(len(edges) - 1):
+        lo_t, hi_t = edges[w], edges[w + 1] + (switch_s if bounds else 0.0)
+        cols = np.nonzero((t_loss >= lo_t - 1e-9) & (t_loss <= hi_t + 1e-9))[0]
+        in_win = (t_s >= lo_t - 1e-9) & (t_s <= hi_t + 1e-9)
+        highest = np.max(pos_m[in_win][..., 2], axis=0) - ground  # (N,) above home's ground
+        floor = np.maximum(policy.rtl_base_m, highest + RTL_CLIMB_MARGIN_M)
+        fixed: tuple[npt.NDArray[np.int64], FloatArray, FloatArray] | None = None
+        if prev is not None:  # the switch into this window: the others' old returns
+            p_cols, p_paths, p_arr = prev
+            sw = np.nonzero(t_loss[cols] <= lo_t + switch_s + 1e-9)[0]
+            at = np.searchsorted(p_cols, cols[sw])
+            fixed = (sw, p_paths[:, at], p_arr[at])
+        alt, paths, arrivals = _place_layers(starts[cols], floor, grid, ground, home, fw, dt_s,
+                                             horizon, want, fixed, start_alt_m)
+        finite = np.where(np.isfinite(arrivals), arrivals, horizon)
+        spread = max(spread, float(np.max(finite.max(axis=1) - finite.min(axis=1))))
+        if fixed is not None:
+            both = np.concatenate([finite[fixed[0]],
+                                   np.where(np.isfinite(fixed[2]), fixed[2], horizon)], axis=1)
+            spread = max(spread, float(np.max(both.max(axis=1) - both.min(axis=1))))
+        windows.append(RtlWindow(edges[w], alt))
+        prev = (cols, paths, arrivals)
+    wait = min(RTL_MAX_WAIT_S, math.ceil(spread + RTL_WAIT_MARGIN_S))
+    if not bounds:
+        return RtlPlan(windows[0].altitudes_m, float(wait))
+    return RtlPlan(windows[0].altitudes_m, float(wait), tuple(windows), float(switch_s))
+
+
+def _place_layers(
+    starts: FloatArray,
+    floor: FloatArray,
+    grid: FloatArray,
+    ground: FloatArray,
+    home: FloatArray,
+    fw: FirmwareModel,
+    dt_s: float,
+    horizon: float,
+    want: float,
+    fixed: tuple[npt.NDArray[np.int64], FloatArray, FloatArray] | None = None,
+    start_alt_m: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`design_rtl`'s greedy placement over the losses ``starts`` ``(K, N, 3)`` (at rest):
+    ``(heights (N,), returns (S, K, N, 3), arrival times (K, N))``. ``fixed``: ``(columns,
+    returns (S, Kf, N, 3), arrivals)`` of every drone under its other height for the losses
+    ``columns`` of ``starts``, which a drone's new height must keep ``want`` from too (its own
+    excepted). ``start_alt_m``: each drone at this height (no search) before the repair."""
+    k_n, n = starts.shape[0], starts.shape[1]
     order = np.argsort(floor, kind="stable")
     alt = np.zeros(n)
-    placed: list[FloatArray] = []  # (S, K, 3) each
-    boxes: list[tuple[FloatArray, FloatArray]] = []  # their bounding boxes
-    arrivals = np.zeros((len(idx), n))
-    k_n = len(idx)
+    # others to keep away from: (owner, returns, columns or None, bounding box)
+    placed: list[tuple[int, FloatArray, npt.NDArray[np.int64] | None,
+                       tuple[FloatArray, FloatArray]]] = []
+    if fixed is not None:
+        f_cols, f_q, _ = fixed
+        for j in range(n):
+            qj = f_q[:, :, j, :]
+            placed.append((j, qj, f_cols, (qj.min(axis=(0, 1)), qj.max(axis=(0, 1)))))
+    paths = np.zeros((0, k_n, n, 3))
+    arrivals = np.zeros((k_n, n))
     for i in order.tolist():
         cand = grid[grid >= floor[i] - 1e-9]
         if not len(cand):  # no room under the ceiling: a lower one (it returns where it is)
             cand = grid
+        if start_alt_m is not None:
+            cand = np.asarray(start_alt_m[i:i + 1], dtype=float)
         c_n = len(cand)
         p0 = np.repeat(starts[:, i][:, None], c_n, axis=1).reshape(-1, 3)
         hz = np.repeat(ground[i] + cand[None], k_n, axis=0).reshape(-1)
@@ -549,24 +723,141 @@ def design_rtl(
                             np.full(len(p0), ground[i]), hz, fw, dt_s, land_delay_s=None,
                             until_s=horizon)
         q = q.reshape(len(q), k_n, c_n, 3)
+        if not len(paths):
+            paths = np.zeros((len(q), k_n, n, 3))
         lo, hi = q.min(axis=(0, 1, 2)), q.max(axis=(0, 1, 2))
         worst = np.full(c_n, np.inf)
-        for other, (olo, ohi) in zip(placed, boxes, strict=True):
+        for owner, other, cols, (olo, ohi) in placed:
+            if owner == i:
+                continue
             gap = np.maximum(np.maximum(olo - hi, lo - ohi), 0.0)
             if float(np.linalg.norm(gap)) >= want:  # the two returns never come that close
                 continue
-            d = np.linalg.norm(q - other[:, :, None, :], axis=3)  # (S, K, C)
+            mine = q if cols is None else q[:, cols]
+            d = np.linalg.norm(mine - other[:, :, None, :], axis=3)  # (S, K, C)
             worst = np.minimum(worst, d.min(axis=(0, 1)))
         ok = np.nonzero(worst >= want)[0]
         c = int(ok[0]) if len(ok) else int(np.argmax(worst))
+        if start_alt_m is not None:
+            c = 0
         alt[i] = float(cand[c])
-        placed.append(q[:, :, c, :].copy())
-        boxes.append((placed[-1].min(axis=(0, 1)), placed[-1].max(axis=(0, 1))))
+        paths[:, :, i] = q[:, :, c, :]
+        mine_q = paths[:, :, i]
+        placed.append((i, mine_q, None, (mine_q.min(axis=(0, 1)), mine_q.max(axis=(0, 1)))))
         arrivals[:, i] = arr.reshape(k_n, c_n)[:, c]
-    finite = np.where(np.isfinite(arrivals), arrivals, horizon)
-    spread = float(np.max(finite.max(axis=1) - finite.min(axis=1)))
-    wait = min(RTL_MAX_WAIT_S, math.ceil(spread + RTL_WAIT_MARGIN_S))
-    return RtlPlan(alt, float(wait))
+    if n <= REPAIR_MAX_DRONES:
+        _repair_layers(alt, paths, arrivals, placed, starts, floor, grid, ground, home, fw, dt_s,
+                       horizon, want)
+    return alt, paths, arrivals
+
+
+REPAIR_MAX_DRONES = 200
+"""Above this many drones the greedy layering is not repaired (its cost grows as N^2)."""
+REPAIR_ROUNDS = 60
+"""At most this many re-placements of a drone of the closest pair."""
+
+
+def _repair_layers(
+    alt: FloatArray,
+    paths: FloatArray,
+    arrivals: FloatArray,
+    placed: list[tuple[int, FloatArray, npt.NDArray[np.int64] | None,
+                       tuple[FloatArray, FloatArray]]],
+    starts: FloatArray,
+    floor: FloatArray,
+    grid: FloatArray,
+    ground: FloatArray,
+    home: FloatArray,
+    fw: FirmwareModel,
+    dt_s: float,
+    horizon: float,
+    want: float,
+) -> None:
+    """Where the greedy left a pair closer than ``want``, re-place one drone of the closest pair
+    at a time (in place): the height of its grid that keeps it farthest from every other
+    return (all of them now placed; the lowest of those keeping ``want``), kept only when its
+    own closest pass grows, so the closest pass of the window never shrinks. Stops when
+    neither drone of the closest pair improves, or after :data:`REPAIR_ROUNDS`."""
+    k_n, n = starts.shape[0], starts.shape[1]
+    fixed = [(o, q, cols) for o, q, cols, _ in placed if cols is not None]
+
+    def candidates(i: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        cand = grid[grid >= floor[i] - 1e-9]
+        if not len(cand):
+            cand = grid
+        c_n = len(cand)
+        p0 = np.repeat(starts[:, i][:, None], c_n, axis=1).reshape(-1, 3)
+        hz = np.repeat(ground[i] + cand[None], k_n, axis=0).reshape(-1)
+        q, arr = _rtl_paths(p0, np.repeat(home[i][None], len(p0), axis=0),
+                            np.full(len(p0), ground[i]), hz, fw, dt_s, land_delay_s=None,
+                            until_s=horizon)
+        return cand, q.reshape(len(q), k_n, c_n, 3), arr.reshape(k_n, c_n)
+
+    def boxes(q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Per loss (and candidate) the box a return stays in: ``(K, ..., 3)`` low, high."""
+        return q.min(axis=0), q.max(axis=0)
+
+    box = [boxes(paths[:, :, j]) for j in range(n)]  # (K, 3) each
+    fixed_box = [boxes(q) for _, q, _ in fixed]
+
+    def near(qlo: FloatArray, qhi: FloatArray, olo: FloatArray, ohi: FloatArray
+             ) -> npt.NDArray[np.int64]:
+        """The losses at which a candidate's box (K, C, 3) comes within ``want`` of another
+        return's (K, 3): only there can the two come that close."""
+        gap = np.maximum(np.maximum(olo[:, None] - qhi, qlo - ohi[:, None]), 0.0)
+        return np.nonzero(np.any(np.linalg.norm(gap, axis=2) < want, axis=1))[0]
+
+    def closest(i: int, q: FloatArray) -> FloatArray:
+        """``(C, N)`` closest pass of drone ``i``'s candidate returns ``q`` (S, K, C, 3) to each
+        other drone's return (under its new height, and its old one where fixed), capped at
+        ``want`` (a pass that far is as good as any)."""
+        out = np.full((q.shape[2], n), want)
+        qlo, qhi = boxes(q)
+        for j in range(n):
+            if j != i:
+                ks = near(qlo, qhi, *box[j])
+                if len(ks):
+                    d = np.linalg.norm(q[:, ks] - paths[:, ks, j, None, :], axis=3)
+                    out[:, j] = np.minimum(out[:, j], d.min(axis=(0, 1)))
+        for (o, other, cols), (olo, ohi) in zip(fixed, fixed_box, strict=True):
+            if o != i:
+                ks = near(qlo[cols], qhi[cols], olo, ohi)
+                if len(ks):
+                    d = np.linalg.norm(q[:, cols[ks]] - other[:, ks, None, :], axis=3)
+                    out[:, o] = np.minimum(out[:, o], d.min(axis=(0, 1)))
+        return out
+
+    pair_min = np.stack([closest(i, paths[:, :, i, None, :])[0] for i in range(n)])  # (N, N)
+    for _ in range(REPAIR_ROUNDS):
+        own = np.minimum(pair_min.min(axis=1), pair_min.min(axis=0))
+        low = float(own.min())
+        if low >= want:
+            return
+        moved = False
+        for i in np.nonzero(own <= low + 1e-9)[0][:2].tolist():
+            cand, q, arr = candidates(i)
+            per = closest(i, q)  # (C, N)
+            worst = per.min(axis=1)
+            ok = np.nonzero(worst >= want)[0]
+            c = int(ok[0]) if len(ok) else int(np.argmax(worst))
+            if worst[c] <= own[i] + 1e-6:
+                continue
+            alt[i] = float(cand[c])
+            paths[:, :, i] = q[:, :, c, :]
+            arrivals[:, i] = arr[:, c]
+            box[i] = boxes(paths[:, :, i])
+            pair_min[i, :] = per[c]  # row i: i's new return against the others'
+            pair_min[:, i] = want
+            for o, other, cols in fixed:  # the others' new returns against i's old one
+                if o == i:
+                    for j in range(n):
+                        if j != i:
+                            d = np.linalg.norm(paths[:, cols, j] - other, axis=2)
+                            pair_min[j, i] = min(want, float(d.min()))
+            moved = True
+            break
+        if not moved:
+            return
 
 
 def _loss_indices(t_s: FloatArray, every_s: float, loss_times_s: Sequence[float] | None
@@ -594,6 +885,8 @@ def forecast_link_loss(
     rtl: RtlPlan | None = None,
     keep_m: float = 3.0,
     ceiling_m: float = 150.0,
+    window_starts_s: Sequence[float] = (),
+    switch_s: float = SWITCH_S,
 ) -> LinkLossForecast:
     """Simulate a total loss of the ground station at every ``every_s`` of a flight.
 
@@ -602,40 +895,103 @@ def forecast_link_loss(
     model of each vehicle after the loss: its last setpoint carried on until the firmware reacts
     (:func:`reaction_s`; ArduCopter brakes and holds at GUID_TIMEOUT), braking at ``a_max``, then
     the policy at the firmware's speeds (:data:`FIRMWARE`): land straight down; or the layered
-    return ``rtl`` (designed by :func:`design_rtl` for ``keep_m`` under ``ceiling_m`` when None).
-    Distances between every pair, landed vehicles included, sampled every ``dt_s``.
+    return ``rtl``. Distances between every pair, landed vehicles included, sampled every
+    ``dt_s``. A loss while a window's switch may still run (:meth:`RtlPlan.heights_at`) is
+    forecast for every mix of old and new heights: each pair under all four combinations of
+    its two vehicles' heights.
+
+    ``rtl`` None (policy ``rtl``): designed by :func:`design_rtl` for ``keep_m`` under
+    ``ceiling_m``; one set of heights for the whole show, unless its forecast comes below
+    ``keep_m`` and ``window_starts_s`` are given: then also one set per window (switched in
+    flight at those show times; each window starts from the single set and moves only drones of
+    its closest pairs), and the plan that keeps the larger minimum is the one forecast (the
+    single set unless the windows keep 1 cm more: no switch in flight without a gain).
     ``v_max_m_s`` is accepted for older callers and unused (the firmware's cruise speed flies
     the return).
     """
     del v_max_m_s
     t_s = np.asarray(t_s, dtype=float)
-    idx = _loss_indices(t_s, every_s, loss_times_s)
     ground = np.asarray(ground_z_m, dtype=float)
     home = np.asarray(home_m, dtype=float)
+
+    def design(starts: Sequence[float], start_alt_m: FloatArray | None = None) -> RtlPlan:
+        return design_rtl(t_s, pos_m, vel_m_s, policy=policy, autopilot=autopilot,
+                          ground_z_m=ground, home_m=home, a_max_m_s2=a_max_m_s2, keep_m=keep_m,
+                          ceiling_m=ceiling_m, window_starts_s=starts, switch_s=switch_s,
+                          start_alt_m=start_alt_m)
+
+    def forecast(plan: RtlPlan | None) -> LinkLossForecast:
+        return _forecast(t_s, pos_m, vel_m_s, policy=policy, autopilot=autopilot,
+                         ground_z_m=ground, home_m=home, a_max_m_s2=a_max_m_s2,
+                         every_s=every_s, dt_s=dt_s, loss_times_s=loss_times_s, rtl=plan)
+
+    if policy.action != "rtl" or rtl is not None:
+        return forecast(rtl)
+    static = forecast(design(()))
+    starts = [x for x in window_starts_s if float(t_s[0]) < float(x) < float(t_s[-1])]
+    if static.min_distance_m >= keep_m or not starts:
+        return static
+    assert static.rtl is not None
+    windowed = forecast(design(starts, static.rtl.altitudes_m))
+    return windowed if windowed.min_distance_m > static.min_distance_m + 0.01 else static
+
+
+def _forecast(
+    t_s: FloatArray,
+    pos_m: FloatArray,
+    vel_m_s: FloatArray,
+    *,
+    policy: LinkLossPolicy,
+    autopilot: str,
+    ground_z_m: FloatArray,
+    home_m: FloatArray,
+    a_max_m_s2: float,
+    every_s: float,
+    dt_s: float,
+    loss_times_s: Sequence[float] | None,
+    rtl: RtlPlan | None,
+) -> LinkLossForecast:
+    """:func:`forecast_link_loss` of a given plan (``rtl``: None for ``land``)."""
+    idx = _loss_indices(t_s, every_s, loss_times_s)
+    if rtl is not None and rtl.windows and loss_times_s is None:
+        # every window's first moment and its switch's last are losses too
+        extra = [w.start_s + d for w in rtl.windows[1:] for d in (0.0, rtl.switch_s - 1e-6)]
+        if extra:
+            idx = np.unique(np.concatenate([idx, _loss_indices(t_s, every_s, extra)]))
+    ground, home = ground_z_m, home_m
     fw = FIRMWARE.get(autopilot, FIRMWARE["px4"])
-    if policy.action == "rtl" and rtl is None:
-        rtl = design_rtl(t_s, pos_m, vel_m_s, policy=policy, autopilot=autopilot,
-                         ground_z_m=ground, home_m=home, a_max_m_s2=a_max_m_s2, keep_m=keep_m,
-                         ceiling_m=ceiling_m)
     prefix = [_until_action(pos_m[k], vel_m_s[k], autopilot, policy, a_max_m_s2, dt_s)
               for k in idx.tolist()]
     n = pos_m.shape[1]
+    k_n = len(idx)
     starts = np.concatenate([q[-1] for q in prefix], axis=0)  # (K N, 3): every loss at once
+    mixed: list[int] = []  # losses while a switch may run: their old heights follow
     if policy.action == "rtl" and rtl is not None:
-        tile = (len(idx), 1)
-        q2, _ = _rtl_paths(starts, np.tile(home, tile), np.tile(ground, len(idx)),
-                           np.tile(ground + rtl.altitudes_m, len(idx)), fw, dt_s,
-                           land_delay_s=rtl.land_delay_s)
+        heights = [rtl.heights_at(float(t_s[k])) for k in idx.tolist()]
+        mixed = [c for c, (_, old) in enumerate(heights) if old is not None]
+        alt = np.concatenate([h[0] for h in heights] + [heights[c][1] for c in mixed])
+        p0 = np.concatenate([starts] + [starts[c * n:(c + 1) * n] for c in mixed])
+        m_n = k_n + len(mixed)
+        q2, _ = _rtl_paths(p0, np.tile(home, (m_n, 1)), np.tile(ground, m_n),
+                           np.tile(ground, m_n) + alt, fw, dt_s, land_delay_s=rtl.land_delay_s)
+        q2 = q2.reshape(len(q2), m_n, n, 3)
     else:
-        q2 = _land_in_place(starts, np.tile(ground, len(idx)), fw.land_low_m_s, dt_s)
-    q2 = q2.reshape(len(q2), len(idx), n, 3)
+        q2 = _land_in_place(starts, np.tile(ground, k_n), fw.land_low_m_s, dt_s)
+        q2 = q2.reshape(len(q2), k_n, n, 3)
+    old_of = {c: k_n + m for m, c in enumerate(mixed)}
     rows = []
     worst: tuple[float, float, tuple[int, int], float] | None = None
     for c, k in enumerate(idx.tolist()):
         d1, s1, i1, j1 = _pair_minimum(prefix[c])
-        moving = np.nonzero(np.any(q2[1:, c] != q2[:-1, c], axis=(1, 2)))[0]
+        qc = q2[:, c]
+        twin = 0
+        if c in old_of:  # both versions of every vehicle: all four mixes of each pair
+            qc = np.concatenate([qc, q2[:, old_of[c]]], axis=1)
+            twin = n
+        moving = np.nonzero(np.any(qc[1:] != qc[:-1], axis=(1, 2)))[0]
         last = int(moving[-1]) + 2 if len(moving) else 1  # after that all stand still
-        d2, s2, i2, j2 = _pair_minimum(q2[:last, c])
+        d2, s2, i2, j2 = _pair_minimum(qc[:last], twin)
+        i2, j2 = sorted((i2 % n, j2 % n))
         d, s, i, j = (d1, s1, i1, j1) if d1 <= d2 else (d2, len(prefix[c]) + s2, i2, j2)
         rows.append((float(t_s[k]), d))
         if worst is None or d < worst[1]:
@@ -662,9 +1018,7 @@ def apply_failsafe(
         rtl = RtlPlan(np.asarray(rtl, dtype=float), 0.0)
     wanted: dict[tuple[int, int], dict[str, float]] = {}
     for i, key in enumerate(keys):
-        alt = None if rtl is None else float(rtl.altitudes_m[i])
-        delay = 0.0 if rtl is None else rtl.land_delay_s
-        wanted[key] = firmware_parameters(autopilots[i], policy, alt, delay)
+        wanted[key] = plan_parameters(autopilots[i], policy, rtl, i)
     params.read({k: list(v) for k, v in wanted.items()})  # types for PARAM_SET
     params.set(wanted)
     out = []
@@ -725,7 +1079,8 @@ def link_loss_forecast(
 ) -> LinkLossForecast:
     """:func:`forecast_link_loss` over the show as fly flies it (:func:`simulated_flight`, or
     ``flight``), the show's effective limits; ``rtl`` designed to keep the show's min distance
-    (:func:`showctl.control.safety.safety_thresholds`) under :func:`ceiling_of`."""
+    (:func:`showctl.control.safety.safety_thresholds`) under :func:`ceiling_of`, per formation
+    (:func:`window_starts_of`) where one set of heights does not keep it."""
     from showctl.control.safety import safety_thresholds
     from showctl.show.limits import effective_limits
     from showctl.show.model import Show
@@ -746,7 +1101,14 @@ def link_loss_forecast(
         every_s=every_s,
         keep_m=max(th.min_distance_m, th.rho_min_m),
         ceiling_m=ceiling_of(show),
+        window_starts_s=window_starts_of(show),
     )
+
+
+def window_starts_of(show: object) -> list[float]:
+    """The show times a window of return heights may start: every formation's arrival after the
+    first (``Keyframe.t_s``, s), where the drones stand still for its hold."""
+    return [float(k.t_s) for k in getattr(show, "keyframes", ())[1:]]
 
 
 def read_failsafe(
@@ -797,3 +1159,182 @@ def read_failsafe(
                     for d, key, name, want in rows]
     finally:
         fleet.close()
+
+
+# --- the switch in flight --------------------------------------------------------------------
+SWITCH_RESEND_S = 0.3
+"""An unanswered PARAM_SET of a switch is re-sent this often, s (a loopback round trip is a few
+ms, a radio's 50-200 ms; 0.3 s leaves about a dozen tries within :data:`SWITCH_S`)."""
+
+
+@dataclass
+class SwitchRecord:
+    """One switch of return heights in flight (the report's ``link_loss.switches``).
+
+    Attributes
+    ----------
+    window
+        The window switched into (0-based; window 0 was set before arming).
+    start_s
+        Its show time, s.
+    sent_s
+        Show time the first PARAM_SETs went out, s.
+    done_s
+        Show time the last vehicle echoed its new height, s (None: not all did).
+    wanted
+        Per drone name: the parameters sent (the firmware's units).
+    confirmed
+        Per drone name: the show time its echo came, s.
+    sends
+        PARAM_SETs sent in all (first and re-sent).
+    """
+
+    window: int
+    start_s: float
+    sent_s: float
+    done_s: float | None = None
+    wanted: dict[str, dict[str, float]] = field(default_factory=dict)
+    confirmed: dict[str, float] = field(default_factory=dict)
+    sends: int = 0
+
+    @property
+    def took_s(self) -> float | None:
+        """From the window's start to the last echo, s."""
+        return None if self.done_s is None else self.done_s - self.start_s
+
+    def as_dict(self) -> dict[str, object]:
+        return {"window": self.window, "start_s": self.start_s, "sent_s": self.sent_s,
+                "done_s": self.done_s, "took_s": self.took_s, "wanted": self.wanted,
+                "confirmed": self.confirmed, "sends": self.sends,
+                "late": sorted(set(self.wanted) - set(self.confirmed))}
+
+
+class RtlSwitcher:
+    """Switches the vehicles' return heights at each window's start (:class:`RtlPlan`).
+
+    The show loop calls :meth:`tick` once a tick with the show time; nothing blocks. At a
+    window's start each vehicle whose height changes is sent one PARAM_SET of its new height
+    (:func:`switched_parameters`; PX4 and ArduCopter read it when they enter RTL, so a loss after
+    the echo returns at the new height), re-sent every :data:`SWITCH_RESEND_S` until the
+    vehicle's PARAM_VALUE echo carries it. The forecast allowed ``plan.switch_s`` for the switch;
+    one that takes longer is named by :meth:`late` (a loss then is outside the forecast).
+
+    ``params`` is an installed :class:`showctl.link.params.FleetParams` (its ``values``, filled
+    from the PARAM_VALUE hook, carry the echoes and each parameter's type); ``send(key, name,
+    value)`` sends one PARAM_SET (False: the type is unknown).
+    """
+
+    def __init__(
+        self,
+        plan: RtlPlan,
+        keys: Sequence[tuple[int, int]],
+        autopilots: Sequence[str],
+        names: Sequence[str],
+        echo: object,
+        send: object,
+    ) -> None:
+        self.plan = plan
+        self.keys = list(keys)
+        self.autopilots = list(autopilots)
+        self.names = list(names)
+        self._echo = echo  # (key, name) -> (value, fleet time) | None
+        self._send = send  # (key, name, value) -> bool
+        self.records: list[SwitchRecord] = []
+        self._next = 1
+        self._pending: dict[int, tuple[dict[str, float], float]] = {}  # drone -> (wanted, last)
+        self._sent_at: float = -math.inf  # fleet time of this switch's first sends
+
+    @property
+    def active(self) -> bool:
+        """A switch is still running or a window is still to come."""
+        return bool(self._pending) or self._next < len(self.plan.windows)
+
+    def tick(self, t_show_s: float, now_s: float) -> SwitchRecord | None:
+        """Start the next window's switch when its time has come, re-send what is unanswered,
+        note the echoes; the record of a switch that just completed (else None)."""
+        wins = self.plan.windows
+        if not self._pending and self._next < len(wins) and t_show_s >= wins[self._next].start_s:
+            self._begin(self._next, t_show_s, now_s)
+            self._next += 1
+        if not self._pending:
+            return None
+        rec = self.records[-1]
+        echo = self._echo
+        send = self._send
+        assert callable(echo) and callable(send)
+        for i, (wanted, last) in list(self._pending.items()):
+            key = self.keys[i]
+            got = [echo(key, name) for name in wanted]
+            if all(g is not None and g[1] >= self._sent_at
+                   and math.isclose(g[0], v, rel_tol=1e-6, abs_tol=1e-3)
+                   for g, v in zip(got, wanted.values(), strict=True)):
+                rec.confirmed[self.names[i]] = t_show_s
+                del self._pending[i]
+                continue
+            if now_s - last >= SWITCH_RESEND_S:
+                for name, v in wanted.items():
+                    send(key, name, v)
+                    rec.sends += 1
+                self._pending[i] = (wanted, now_s)
+        if not self._pending:
+            rec.done_s = t_show_s
+            return rec
+        return None
+
+    def _begin(self, w: int, t_show_s: float, now_s: float) -> None:
+        new = self.plan.windows[w].altitudes_m
+        old = self.plan.windows[w - 1].altitudes_m
+        rec = SwitchRecord(w, float(self.plan.windows[w].start_s), t_show_s)
+        self._sent_at = now_s
+        send = self._send
+        assert callable(send)
+        for i, key in enumerate(self.keys):
+            if abs(float(new[i]) - float(old[i])) < 1e-6:
+                continue
+            wanted = switched_parameters(self.autopilots[i], float(new[i]))
+            if not wanted:
+                continue
+            rec.wanted[self.names[i]] = dict(wanted)
+            for name, v in wanted.items():
+                send(key, name, v)
+                rec.sends += 1
+            self._pending[i] = (wanted, now_s)
+        if not self._pending:
+            rec.done_s = t_show_s
+        self.records.append(rec)
+
+    def late(self, t_show_s: float) -> list[str]:
+        """The vehicles of the running switch still unanswered ``switch_s`` after its start."""
+        if not self._pending or not self.records:
+            return []
+        rec = self.records[-1]
+        if t_show_s < rec.start_s + self.plan.switch_s:
+            return []
+        return [self.names[i] for i in sorted(self._pending)]
+
+
+def param_io(params: FleetParams) -> tuple[object, object]:
+    """``(echo, send)`` for :class:`RtlSwitcher` over an installed FleetParams: ``echo(key,
+    name)`` the last PARAM_VALUE ``(value, fleet time s)`` or None; ``send(key, name, value)``
+    one PARAM_SET in the parameter's own type (False: never read, type unknown)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+
+    from showctl.flight.gate import encode_param
+
+    fleet = params.fleet
+
+    def echo(key: tuple[int, int], name: str) -> tuple[float, float] | None:
+        got = params.values.get(key, {}).get(name)
+        return None if got is None else (float(got.value), float(got.t_s))
+
+    def send(key: tuple[int, int], name: str, value: float) -> bool:
+        known = params.values.get(key, {}).get(name)
+        if known is None:
+            return False
+        bytewise = fleet.vehicles[key].autopilot.name == "px4"
+        wire = encode_param(value, known.param_type, bytewise)
+        fleet.send(key, mav.MAVLink_param_set_message(key[1], 1, name.encode(), wire,
+                                                      known.param_type))
+        return True
+
+    return echo, send

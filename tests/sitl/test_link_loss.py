@@ -2,7 +2,9 @@
 vehicle by itself once the ground station goes silent (ground truth from the emulator): PX4
 COM_OF_LOSS_T + COM_OBL_RC_ACT (land, return with per-vehicle RTL_RETURN_ALT, hold), ArduCopter
 FS_GCS_ENABLE + FS_GCS_TIMEOUT from the GCS HEARTBEATs (land, RTL with per-vehicle RTL_ALT,
-brake)."""
+brake). The return heights are set again in flight, as fly switches them per formation: both
+firmwares read them when they enter RTL (PX4 RTL::on_activation computes the return altitude,
+ArduCopter ModeRTL::init builds the path), so a loss returns at the heights set last."""
 
 from __future__ import annotations
 
@@ -69,9 +71,12 @@ class Heartbeats:
         self.thread.join(2.0)
 
 
-def fly_then_lose_link(emu: Emulator, g: Gcs, flavor: str) -> tuple[float, np.ndarray]:
-    """Arm and fly all vehicles to their offset, then go silent; returns the sim time of the
-    loss and the true positions then (N, 3)."""
+def fly_then_lose_link(emu: Emulator, g: Gcs, flavor: str,
+                       in_flight: dict[str, list[float]] | None = None
+                       ) -> tuple[float, np.ndarray]:
+    """Arm and fly all vehicles to their offset (``in_flight``: set these per vehicle while
+    flying, setpoints still streamed), then go silent; returns the sim time of the loss and the
+    true positions then (N, 3)."""
     assert emu.wait_until(lambda: bool(np.all(emu.fleet.ekf_ok)), 5.0)
     hb = Heartbeats(g)
     if flavor == "px4":
@@ -92,6 +97,11 @@ def fly_then_lose_link(emu: Emulator, g: Gcs, flavor: str) -> tuple[float, np.nd
         assert emu.wait_until(lambda: bool(np.all(emu.fleet.kin.pos_enu_m[:, 2] > ALT_M - 0.3)),
                               10.0)
     stream(g, 24.0 / SPEEDUP)
+    for name, values in (in_flight or {}).items():
+        for sysid in range(1, N + 1):
+            set_param(emu, g, sysid, name, values[sysid - 1])
+            stream(g, 0.05)
+    stream(g, 1.0 / SPEEDUP)
     hb.end()  # the ground station dies: no setpoint, no HEARTBEAT
     with emu.lock:
         t_loss = emu.sim_time()
@@ -104,11 +114,18 @@ def fly_then_lose_link(emu: Emulator, g: Gcs, flavor: str) -> tuple[float, np.nd
     return t_loss, pos
 
 
+IN_FLIGHT: dict[str, dict[str, list[float]]] = {
+    "px4": {"RTL_RETURN_ALT": [9.0, 11.0, 13.0]},
+    "ardupilot": {"RTL_ALT": [900.0, 1100.0, 1300.0]},
+}
+"""The return heights set again in flight (the vehicles return at these, not at those set
+before arming)."""
+
 CASES = [
     ("px4", "land", {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 4}, {}),
     ("px4", "rtl", {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 3, "RTL_LAND_DELAY": 4.0,
                     "RTL_CONE_ANG": 0},
-     {"RTL_RETURN_ALT": [8.0, 10.0, 12.0], "RTL_DESCEND_ALT": [8.0, 7.0, 12.0]}),
+     {"RTL_RETURN_ALT": [8.0, 10.0, 12.0], "RTL_DESCEND_ALT": [9.0, 7.0, 13.0]}),
     ("px4", "hold", {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5}, {}),
     ("ardupilot", "land", {"FS_GCS_ENABLE": 5, "FS_GCS_TIMEOUT": 2.0}, {}),
     ("ardupilot", "rtl", {"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 2.0, "RTL_LOIT_TIME": 4000,
@@ -132,7 +149,8 @@ def test_link_loss_policy_carried_out_by_each_vehicle(
             set_param(emu, g, sysid, name, value)
         for name, values in per_vehicle.items():
             set_param(emu, g, sysid, name, values[sysid - 1])
-    t_loss, pos_loss = fly_then_lose_link(emu, g, flavor)
+    again = IN_FLIGHT[flavor] if policy == "rtl" else None
+    t_loss, pos_loss = fly_then_lose_link(emu, g, flavor, again)
     home = emu.fleet.home_enu_m.copy()
     if policy == "hold":
         assert emu.wait_until(lambda: emu.sim_time() > t_loss + 12.0, 10.0)
@@ -154,8 +172,9 @@ def test_link_loss_policy_carried_out_by_each_vehicle(
         assert np.all(np.linalg.norm(end[:, 0:2] - pos_loss[:, 0:2], axis=1) < 1.0)
         assert set(hist["mode"][after][:, 0]) >= {"AUTO.LAND" if flavor == "px4" else "LAND"}
     else:
-        alts = np.array(per_vehicle["RTL_RETURN_ALT"] if flavor == "px4"
-                        else [a / 100.0 for a in per_vehicle["RTL_ALT"]])
+        assert again is not None
+        alts = np.array(again["RTL_RETURN_ALT"] if flavor == "px4"
+                        else [a / 100.0 for a in again["RTL_ALT"]])
         peak = hist["pos_enu_m"][after][:, :, 2].max(axis=0)
         assert np.allclose(peak, alts, atol=0.5), peak  # each at its own return altitude
         assert np.all(np.linalg.norm(end[:, 0:2] - home[:, 0:2], axis=1) < 1.5)
