@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -234,3 +235,29 @@ def test_kernel_imports_nothing_of_control() -> None:
     users = [m for m in MODULES if m.startswith("showctl.control.")
              and any(t.startswith("showctl.kernel") for t in IMPORTS[m][0])]
     assert users, "control imports no kernel: the direction checked is moot"
+
+
+def test_preflight_imports_no_flight_at_module_level() -> None:
+    """fly's gate imports preflight; preflight uses the flight stack only inside the functions
+    that need it (and the parameter protocol from ``showctl.link.params``), so importing
+    ``showctl.preflight`` never loads ``showctl.flight``."""
+    top: dict[str, list[str]] = {}
+    for module in sorted(m for m in MODULES if m.startswith("showctl.preflight")):
+        tree = ast.parse(MODULES[module].read_text(encoding="utf-8"))
+        for node in tree.body:  # module level only: not functions, not TYPE_CHECKING blocks
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            hits = [n for n in names if n == "showctl.flight" or n.startswith("showctl.flight.")]
+            if hits:
+                top.setdefault(module, []).append(f"line {node.lineno}: {hits[0]}")
+    assert top == {}, top
+    assert "showctl.preflight.live" in MODULES  # the check reads the live checks too
+    # nor through another package: import it in a fresh interpreter and look
+    code = ("import sys, showctl.preflight, showctl.preflight.live; "
+            "print(sorted(m for m in sys.modules if m.startswith('showctl.flight')))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=60, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

@@ -47,27 +47,22 @@ warnings. A reference ``min_distance`` finding above the guaranteed distance (e.
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from pymavlink.dialects.v20 import ardupilotmega as mav
-
 from showctl.control.safety import SafetyThresholds, safety_thresholds
 from showctl.errors import UsageError
-from showctl.link.fleet import Fleet, Key
+from showctl.link.fleet import Key
 from showctl.link.messages import FULL_STATE
+from showctl.link.params import FleetParams as FleetParams  # also the old import path
+from showctl.link.params import decode_param as decode_param  # the old import path (tests)
+from showctl.link.params import encode_param as encode_param
 from showctl.preflight.checks import static_checks
 from showctl.preflight.closed_loop import closed_loop_checks
 from showctl.preflight.report import CHECK_IDS, Finding
 from showctl.show.model import Show
 from showctl.sim.plant import VehicleResponse
-
-PARAM_TIMEOUT_S = 3.0
-"""Seconds allowed for every vehicle to answer a batch of parameter reads or sets."""
-PARAM_RETRY_S = 0.5
-"""Unanswered PARAM_REQUEST_READ / PARAM_SET are re-sent this often, s."""
 
 LIMIT_PARAMETERS: Mapping[str, tuple[tuple[str, str, float], ...]] = {
     "px4": (
@@ -90,152 +85,6 @@ LIMIT_PARAMETERS: Mapping[str, tuple[tuple[str, str, float], ...]] = {
 the multicopter position controller's ``MPC_*`` (m/s, m/s^2); ArduCopter: ``WPNAV_*`` (cm/s,
 cm/s^2), which bound the position controller (``PSC_*``) in GUIDED velocity control. A field takes
 the lowest of its parameters over every vehicle (up and down speeds: the slower)."""
-
-
-# --- parameters over the fleet ---------------------------------------------------------------
-@dataclass
-class ParamValue:
-    """A parameter as a vehicle reported it (decoded value, MAV_PARAM_TYPE, fleet clock s)."""
-
-    value: float
-    param_type: int
-    t_s: float
-
-
-def _bytewise(fleet: Fleet, key: Key) -> bool:
-    """PX4 carries integer parameters bytewise in the float field; ArduPilot casts."""
-    return fleet.vehicles[key].autopilot.name == "px4"
-
-
-def encode_param(value: float, param_type: int, bytewise: bool) -> float:
-    """The PARAM_SET float field for ``value`` of ``param_type``."""
-    if param_type != mav.MAV_PARAM_TYPE_REAL32 and bytewise:
-        return float(struct.unpack("<f", struct.pack("<i", int(round(value))))[0])
-    return float(value)
-
-
-def decode_param(wire: float, param_type: int, bytewise: bool) -> float:
-    """The value of a PARAM_VALUE float field of ``param_type``."""
-    if param_type != mav.MAV_PARAM_TYPE_REAL32 and bytewise:
-        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
-    if param_type != mav.MAV_PARAM_TYPE_REAL32:
-        return float(round(wire))
-    return float(wire)
-
-
-class FleetParams:
-    """PARAM_REQUEST_READ / PARAM_SET / PARAM_VALUE over a :class:`~showctl.link.fleet.Fleet`.
-
-    The fleet keeps no parameters itself: this listens to its ``on_param`` hook while installed
-    (``with FleetParams(fleet) as p:``); a fleet without MAVLink networks (MAVSDK) has no
-    parameters here (:attr:`available` False).
-    """
-
-    def __init__(self, fleet: Fleet) -> None:
-        self.fleet = fleet
-        self.values: dict[Key, dict[str, ParamValue]] = {}
-        self.rtt_s: dict[Key, list[float]] = {}
-        self._asked: dict[tuple[Key, str], float] = {}
-        self._installed = False
-        self.available = bool(getattr(fleet, "networks", None))
-
-    def __enter__(self) -> FleetParams:
-        if self.available:
-            fleet = self.fleet
-            for net in fleet.networks:
-                if net.decode_ids is not None:
-                    net.decode_ids = set(net.decode_ids) | {mav.MAVLINK_MSG_ID_PARAM_VALUE}
-            fleet.on_param = self._on_param
-            self._installed = True
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._installed:
-            self.fleet.on_param = None
-            self._installed = False
-
-    def _on_param(self, net: Any, sysid: int, msg: Any, now: float) -> None:
-        key = (net.index, sysid)
-        if key not in self.fleet.vehicles:
-            return
-        pid = msg.param_id
-        name = (pid.decode(errors="replace") if isinstance(pid, bytes) else str(pid)).rstrip("\x00")
-        bytewise = _bytewise(self.fleet, key)
-        value = decode_param(float(msg.param_value), int(msg.param_type), bytewise)
-        self.values.setdefault(key, {})[name] = ParamValue(value, int(msg.param_type), now)
-        asked = self._asked.pop((key, name), None)
-        if asked is not None:
-            self.rtt_s.setdefault(key, []).append(now - asked)
-
-    def _wait(
-        self, pending: dict[tuple[Key, str], Any], send: Any, done: Any, timeout_s: float
-    ) -> None:
-        fleet = self.fleet
-        deadline = fleet.clock() + timeout_s
-        last = -math.inf
-        while pending:
-            now = fleet.clock()
-            if now >= deadline:
-                return
-            if now - last >= PARAM_RETRY_S:
-                last = now
-                for (key, name), arg in pending.items():
-                    send(key, name, arg)
-            fleet.poll(0.02)
-            for item in [k for k, arg in pending.items() if done(k[0], k[1], arg)]:
-                del pending[item]
-
-    def read(self, wanted: Mapping[Key, Iterable[str]], timeout_s: float = PARAM_TIMEOUT_S) -> None:
-        """Ask every vehicle for its names and wait (up to ``timeout_s``) for the answers; names
-        a vehicle does not know stay unanswered (both autopilots ignore them)."""
-        start = self.fleet.clock()
-
-        def send(key: Key, name: str, since: float) -> None:
-            self._asked[(key, name)] = self.fleet.clock()  # from the last request: a lost
-            # request or answer is loss, not latency
-            self.fleet.send(
-                key,
-                mav.MAVLink_param_request_read_message(key[1], 1, name.encode(), -1),
-            )
-
-        def done(key: Key, name: str, since: float) -> bool:
-            got = self.values.get(key, {}).get(name)
-            return got is not None and got.t_s >= since
-
-        pending = {(k, n): start for k, names in wanted.items() for n in names}
-        self._wait(pending, send, done, timeout_s)
-
-    def set(
-        self, wanted: Mapping[Key, Mapping[str, float]], timeout_s: float = PARAM_TIMEOUT_S
-    ) -> None:
-        """PARAM_SET each value (its type from an earlier :meth:`read`) until the echoed
-        PARAM_VALUE carries it; then :meth:`read` them again (the read-back)."""
-
-        def send(key: Key, name: str, value: float) -> None:
-            known = self.values.get(key, {}).get(name)
-            if known is None:
-                return
-            wire = encode_param(value, known.param_type, _bytewise(self.fleet, key))
-            self.fleet.send(
-                key,
-                mav.MAVLink_param_set_message(key[1], 1, name.encode(), wire, known.param_type),
-            )
-
-        def done(key: Key, name: str, value: float) -> bool:
-            got = self.values.get(key, {}).get(name)
-            return got is not None and math.isclose(got.value, value, rel_tol=1e-6, abs_tol=1e-6)
-
-        pending = {(k, n): v for k, kv in wanted.items() for n, v in kv.items()}
-        self._wait(pending, send, done, timeout_s)
-        for key in wanted:
-            for name in wanted[key]:
-                self.values.get(key, {}).pop(name, None)
-        self.read({k: list(kv) for k, kv in wanted.items()}, timeout_s)
-
-    def get(self, key: Key, name: str) -> float | None:
-        """The last value read of ``name`` on ``key`` (None: never answered)."""
-        got = self.values.get(key, {}).get(name)
-        return None if got is None else got.value
 
 
 # --- limits and response ---------------------------------------------------------------------

@@ -27,7 +27,7 @@ import logging
 import math
 import signal
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
@@ -61,7 +61,7 @@ from showctl.flight.discovery import (
     warn_unsigned,
 )
 from showctl.flight.failsafe import apply_failsafe, policy_of, rtl_altitudes_m
-from showctl.flight.gate import FleetParams, gate_checks, measured_response, read_fleet_limits
+from showctl.flight.gate import gate_checks, measured_response, read_fleet_limits
 from showctl.flight.logs import StreamingFlyLog
 from showctl.flight.outcome import (
     FleetFacts,
@@ -101,6 +101,7 @@ from showctl.frames import GeoOrigin
 from showctl.geometry import points_in_polygon
 from showctl.link import messages as msgs
 from showctl.link.fleet import Fleet, FleetBackend, Key, LinkNote, StatusText, Vehicle
+from showctl.link.params import FleetParams
 from showctl.outputs import jsonable
 from showctl.preflight import live_checks
 from showctl.preflight.live import link_loss_report
@@ -239,6 +240,15 @@ class AbortSignal:
             for signum, h in self._old.items():
                 signal.signal(signum, h)
             self._old.clear()
+
+
+def _failsafe_problem(problem: str, failed: Mapping[str, str]) -> str:
+    """A vehicle's failsafe disagreement with what failed after the retries (``failed``:
+    :meth:`showctl.link.params.FleetParams.failed`), e.g. ``sysid 3: RTL_ALT did not answer
+    (wanted 1800) [RTL_ALT: no PARAM_VALUE after 20 PARAM_SET in 11.2 s]``."""
+    if not failed:
+        return problem
+    return problem + " [" + "; ".join(f"{k}: {v}" for k, v in failed.items()) + "]"
 
 
 class RefusalError(SafetyError):
@@ -633,6 +643,7 @@ class Flight:
             info["set"] = False
             info["why"] = "this backend has no MAVLink parameter protocol"
             return
+        t_set = self.fleet.clock()
         with params:
             checks = apply_failsafe(
                 params,
@@ -643,15 +654,18 @@ class Flight:
                 plan if plan is not None else rtl_altitudes_m(self.start_m[:, 2], policy).tolist(),
             )
         info["set"] = True
+        info["set_s"] = self.fleet.clock() - t_set  # types read, set, read back (fleet clock)
         info["vehicles"] = [
-            {"vehicle": c.vehicle, "wanted": c.wanted, "read_back": c.read_back, "ok": c.ok}
-            for c in checks
+            {"vehicle": c.vehicle, "wanted": c.wanted, "read_back": c.read_back, "ok": c.ok,
+             "failed": params.failed(key)}  # {parameter: what failed after the retries}
+            for c, key in zip(checks, self.keys, strict=True)
         ]
-        bad = [c for c in checks if not c.ok]
+        bad = [(c, key) for c, key in zip(checks, self.keys, strict=True) if not c.ok]
         if bad:
             raise RefusalError(
                 "refusing to arm: the link-loss failsafe did not read back as set: "
-                + "; ".join(c.problem() for c in bad[:10]),
+                + "; ".join(_failsafe_problem(c.problem(), params.failed(key))
+                            for c, key in bad[:10]),
                 ("failsafe",),
             )
 

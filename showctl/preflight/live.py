@@ -6,6 +6,10 @@ was heard recently (HEARTBEAT and position), has a 3D GPS fix, a battery above
 ``safety.min_battery_pct``, is disarmed and on the ground, stands at its start slot within
 ``safety.slot_tolerance_m`` (show frame, m), and runs an autopilot showctl can fly (PX4 or
 ArduPilot, the one asked for if any).
+
+This package does not import :mod:`showctl.flight` at module level (fly's gate imports preflight):
+what it uses of the flight stack (the assignment, the link-loss forecast) is imported where it is
+called, and the vehicles' parameters are read by :mod:`showctl.link.params`.
 """
 
 from __future__ import annotations
@@ -16,7 +20,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from showctl.flight.placement import assign_statuses
 from showctl.preflight.report import CheckId, Finding, PreflightReport
 from showctl.show.model import Show
 from showctl.vehicle_status import VehicleStatus
@@ -87,6 +90,8 @@ def live_checks(
     """
     s = show.safety
     if assignment is None:
+        from showctl.flight.placement import assign_statuses  # fly's assignment, when called
+
         asg = assign_statuses(show, statuses)
     else:
         asg = np.asarray(assignment, dtype=np.int64).reshape(-1)
