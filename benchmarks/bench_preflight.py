@@ -7,7 +7,13 @@ with the numba kernels (``SHOWCTL_KERNEL``) beside numpy in the same run. Memory
 allocation (tracemalloc) of the reference checks for several N on a
 shorter show, and its growth exponent against N (1 = linear).
 
-Run: ``python benchmarks/bench_preflight.py [--quick]``.
+``monitor``: the closed-loop monitor's per-frame separation
+(:func:`showctl.sim.metrics.step_separation`: the closest pair and the pairs within the
+avoidance distance ``d``) on frames of the same show (the reference's positions at the show's
+``--frames`` times, velocities from the reference), through the compiled cell grid beside the
+KD-tree in the same run (best of ``--repeat``), with whether the two agree bit for bit.
+
+Run: ``python benchmarks/bench_preflight.py [--quick] [--whole]``.
 """
 
 from __future__ import annotations
@@ -98,6 +104,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="timed runs per path (best kept)")
     ap.add_argument("--whole", action="store_true",
                     help="also time each stage of `showctl preflight` on the show's file")
+    ap.add_argument("--frames", type=int, default=300,
+                    help="frames of the closed-loop monitor's figure")
     args = ap.parse_args()
     side, dur = (5, 120.0) if args.quick else (10, 600.0)
     out: dict[str, Any] = {}
@@ -138,6 +146,7 @@ def main() -> None:
         "refined_pair_samples": rep.figures["refined_pair_samples"],
         "reference_wall_s": round(rep.figures["static_wall_s"], 3),
     }
+    out["monitor"] = monitor_figures(show, args.frames, args.repeat)
     sides = (3, 4, 5) if args.quick else (4, 6, 8, 10)
     mem: list[dict[str, float]] = []
     for s in sides:
@@ -158,6 +167,38 @@ def main() -> None:
     if args.whole:
         out["whole_run"] = whole_run(grid_show_dict(side, dur))
     print(dumps_json(out))
+
+
+def monitor_figures(show: Any, frames: int, repeat: int) -> dict[str, Any]:
+    """The closed-loop monitor's ``step_separation`` per frame, compiled grid against the
+    KD-tree (the kernel switch), thread CPU and wall time per frame, on ``frames`` reference
+    frames of ``show``."""
+    import showctl.sim.metrics as metrics
+
+    ts = np.linspace(0.0, float(show.duration_s), frames)
+    h, hd, _ = show.reference.sample(ts)
+    zone = float(show.controller.avoidance.d)
+    res: dict[str, Any] = {"drones": show.n, "frames": frames, "zone_m": zone}
+    seps: dict[str, list[Any]] = {}
+    for kernel in ("numpy", "numba"):
+        os.environ[KERNEL_ENV] = kernel
+        metrics.step_separation(h[0], hd[0], zone)  # the compiled grid loaded
+        best_w, best_c = math.inf, math.inf
+        for _ in range(repeat):
+            w, c = time.perf_counter(), time.thread_time()
+            seps[kernel] = [metrics.step_separation(h[k], hd[k], zone) for k in range(frames)]
+            best_w = min(best_w, time.perf_counter() - w)
+            best_c = min(best_c, time.thread_time() - c)
+        res[f"{kernel}_ms_per_frame"] = round(1e3 * best_w / frames, 4)
+        res[f"{kernel}_cpu_ms_per_frame"] = round(1e3 * best_c / frames, 4)
+    res["speedup_cpu"] = round(res["numpy_cpu_ms_per_frame"] / res["numba_cpu_ms_per_frame"], 2)
+    res["same_bits"] = all(
+        a.closest == b.closest and np.array_equal(a.pairs, b.pairs)
+        and np.array_equal(a.distance_m, b.distance_m)
+        and np.array_equal(a.closing_speed_m_s, b.closing_speed_m_s)
+        for a, b in zip(seps["numpy"], seps["numba"], strict=True))
+    res["frames_with_pairs_in_zone"] = sum(len(a.pairs) > 0 for a in seps["numba"])
+    return res
 
 
 def whole_run(doc: dict[str, Any]) -> dict[str, Any]:

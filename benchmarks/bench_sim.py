@@ -29,8 +29,9 @@ each figure beside its baseline from the same run:
 Wall clock is best of repeats on a shared machine; the thread's CPU time discounts waiting
 for a core. Prints one JSON object.
 
-Run: ``python benchmarks/bench_sim.py [--quick] [--barrier]`` (``--barrier``: only the barrier
-figures, N = 1000 and the crossing).
+Run: ``python benchmarks/bench_sim.py [--quick] [--barrier] [--ten-minute]`` (``--barrier``:
+only the barrier figures, N = 1000 and the crossing; ``--ten-minute``: only the 10-minute show
+and the first run's compilation).
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def time_loop(show: Any, steps: int, dt: float, reps: int, compiled_filter: bool
     resp = response_for_show(show)  # None (ideal vehicles) for apf, as simulate does
     ctrl = controller_from_show(show, dt_s=dt, response=resp)
     if compiled_filter and ctrl.safety_filter is not None:
-        from showctl.kernel.barrier import CompiledBarrierFilter
+        from showctl.control.safety import CompiledBarrierFilter
 
         ctrl.safety_filter = CompiledBarrierFilter(ctrl.safety_filter.params,
                                                    ctrl.safety_filter.n)
@@ -243,7 +244,7 @@ def filter_replay(show: Any, steps: int, dt: float, reps: int) -> dict[str, floa
     replayed through the numpy filter and the compiled one (fresh state each, best of
     ``reps``); wall and thread CPU time per drone-step, and the largest command difference."""
     from showctl.control.safety import BarrierFilter
-    from showctl.kernel.barrier import CompiledBarrierFilter
+    from showctl.control.safety import CompiledBarrierFilter
 
     rec: list[tuple[Any, ...]] = []
 
@@ -392,9 +393,12 @@ def ten_minute_show(quick: bool) -> dict[str, Any]:
     show = preflight_show(5 if quick else 10, 600.0)
     dur = 60.0 if quick else 600.0
     simulate(show, dt_s=0.02, duration_s=0.2, kernel="numba")  # load the compiled kernels
-    fast = simulate(show, dt_s=0.02, duration_s=dur, record_every=10**9, kernel="numba")
-    cpu_fast = simulate(show, dt_s=0.02, duration_s=dur, record_every=10**9, kernel="numba",
-                        clock=time.thread_time).metrics.wall_s
+    load_before = list(os.getloadavg())
+    fast = min((simulate(show, dt_s=0.02, duration_s=dur, record_every=10**9, kernel="numba")
+                for _ in range(2)), key=lambda r: r.metrics.wall_s)
+    cpu_fast = min(simulate(show, dt_s=0.02, duration_s=dur, record_every=10**9,
+                            kernel="numba", clock=time.thread_time).metrics.wall_s
+                   for _ in range(2))
     base_dur = 6.0 if quick else 60.0
     ref = simulate(show, dt_s=0.02, duration_s=base_dur, record_every=10**9, kernel="numpy")
     cpu_ref = simulate(show, dt_s=0.02, duration_s=base_dur, record_every=10**9,
@@ -409,6 +413,8 @@ def ten_minute_show(quick: bool) -> dict[str, Any]:
         "speedup_wall": ref.metrics.wall_s * scale / fast.metrics.wall_s,
         "speedup_cpu": cpu_ref * scale / cpu_fast,
         "target_s": 2.0, "meets_target": fast.metrics.wall_s < 2.0,
+        "meets_target_cpu": cpu_fast < 2.0, "repeats": 2,
+        "load_average_before_after": [load_before, list(os.getloadavg())],
         "min_distance_m": fast.metrics.min_inter_drone_distance_m,
         "collisions": fast.metrics.collisions,
     }
@@ -437,6 +443,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer steps and sizes (smoke run)")
     ap.add_argument("--barrier", action="store_true",
                     help="only the barrier figures (N = 1000 and the 100-drone crossing)")
+    ap.add_argument("--ten-minute", action="store_true",
+                    help="only the 10-minute 1000-drone show and the first run's compilation")
     args = ap.parse_args()
     from showctl.kernel import numba_available
 
@@ -445,6 +453,14 @@ def main() -> None:
     dt = 0.02
     if args.barrier:
         barrier_only(dt)
+        return
+    if args.ten_minute:
+        print(dumps_json({"benchmark": "bench_sim --ten-minute",
+                          "python": platform.python_version(), "numpy": np.__version__,
+                          "cpu_count": os.cpu_count(),
+                          "ten_minute_show": ten_minute_show(args.quick),
+                          "first_run": compile_figures(),
+                          "load_average_after": list(os.getloadavg())}))
         return
     sizes = [100, 1000, 3000] if args.quick else [100, 1000, 2000, 5000, 10000]
     budget = 2e5 if args.quick else 2e6  # drone-steps per size
