@@ -272,6 +272,8 @@ class LinkLossReport:
         if f.rtl is not None:
             out["rtl_altitudes_m"] = [float(a) for a in f.rtl.altitudes_m]
             out["rtl_land_delay_s"] = f.rtl.land_delay_s
+            out["rtl_windows"] = f.rtl.rows()  # [{start_s, altitudes_m}]: one row without windows
+            out["rtl_switch_s"] = f.rtl.switch_s
         return out
 
 
@@ -334,16 +336,11 @@ def link_loss_checks(
 
 def failsafe_wanted(show: Show, report: LinkLossReport) -> list[dict[str, float]]:
     """Per show drone: the failsafe parameters its vehicle must hold for the show's policy."""
-    from showctl.flight.failsafe import firmware_parameters, policy_of
+    from showctl.flight.failsafe import plan_parameters, policy_of
 
     policy = policy_of(show)
     plan = report.forecast.rtl
-    return [
-        firmware_parameters(report.autopilot, policy,
-                            None if plan is None else float(plan.altitudes_m[i]),
-                            0.0 if plan is None else plan.land_delay_s)
-        for i in range(show.n)
-    ]
+    return [plan_parameters(report.autopilot, policy, plan, i) for i in range(show.n)]
 
 
 def failsafe_findings(checks: Sequence[FailsafeCheck], drones: Sequence[int]) -> list[Finding]:
