@@ -149,7 +149,8 @@ def takeoff_check(show: Show) -> list[Finding]:
                 Finding(
                     "takeoff", (int(i) + 1, int(j) + 1), 0.0, d, s.min_distance_m,
                     f"start slots of drones {i + 1} and {j + 1} are {d:.3g} m apart side by side "
-                    f"(minimum {s.min_distance_m:g} m): their vertical climbs come too close",
+                    f"(minimum {s.min_distance_m:g} m, safety.min_distance_m): their vertical "
+                    "climbs come too close: space the start slots (the first formation) out",
                     "m",
                 )
             )
@@ -166,7 +167,8 @@ def takeoff_check(show: Show) -> list[Finding]:
                 s.min_nav_altitude_m,
                 f"drones {_names(idx)} start away from their first show position and would move "
                 f"sideways at {z_to[k]:.3g} m, below the minimum navigation altitude "
-                f"{s.min_nav_altitude_m:g} m",
+                f"{s.min_nav_altitude_m:g} m (safety.min_nav_altitude_m): raise altitude_m, or "
+                "start them below their first show position",
                 "m",
             )
         )
@@ -191,7 +193,8 @@ def battery_check(show: Show) -> list[Finding]:
             Finding(
                 "battery", (), None, ft, budget,
                 f"the flight takes about {ft:.4g} s (climb, {show.duration_s:g} s show, "
-                f"descent), more than the battery's {budget:g} s",
+                f"descent), more than the battery's {budget:g} s "
+                "(safety.battery_flight_time_s): shorten the show",
                 "s",
             )
         ]
@@ -245,7 +248,8 @@ def landing_check(show: Show) -> list[Finding]:
             Finding(
                 "landing", (int(i) + 1, int(j) + 1), t_end, d, s.min_distance_m,
                 f"drones {i + 1} and {j + 1} end the show {d:.3g} m apart side by side "
-                f"(minimum {s.min_distance_m:g} m): their vertical landings come too close",
+                f"(minimum {s.min_distance_m:g} m, safety.min_distance_m): their vertical "
+                "landings come too close: end on a formation spaced like the ground slots",
                 "m",
             )
         )

@@ -33,3 +33,15 @@ def test_separation_and_altitude_name_their_keys() -> None:
     msgs = {f.check: f.message for f in reference_checks(show).findings}
     assert "safety.min_distance_m" in msgs["min_distance"]
     assert "raise safety.max_altitude_m" in msgs["altitude"]
+
+
+def test_takeoff_landing_and_battery_name_their_keys() -> None:
+    """Start and end slots side by side too close, and a flight longer than the battery: each
+    message names the safety key (and what to change)."""
+    from showctl.preflight.plan import battery_check, landing_check, takeoff_check
+
+    close = [{"t": 0, "offsets": [[0, 0], [2, 0]]}, {"t": 10, "offsets": [[0, 0, 5], [2, 0, 5]]}]
+    show = load_show_dict(show_map(close, 2, safety={"battery_flight_time_s": 5}))
+    assert "safety.min_distance_m" in takeoff_check(show)[0].message
+    assert "safety.min_distance_m" in landing_check(show)[0].message
+    assert "safety.battery_flight_time_s" in battery_check(show)[0].message
