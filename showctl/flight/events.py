@@ -225,6 +225,36 @@ class ShowStarted(Event):
 
 
 @dataclass(frozen=True)
+class RtlSwitched(Event):
+    """Every vehicle echoed the return height of a new window (``showctl.flight.failsafe``:
+    per-formation heights), ``took_s`` after the window's start."""
+
+    window: int
+    start_s: float
+    took_s: float
+    vehicles: int
+
+    def text(self) -> str:
+        return (f"return heights of window {self.window} (t = {self.start_s:.1f} s) set on "
+                f"{self.vehicles} vehicles in {self.took_s:.2f} s")
+
+
+@dataclass(frozen=True)
+class RtlSwitchLate(Event):
+    """A switch of return heights outlasted what the link-loss forecast allowed: a loss now
+    may find these vehicles at their old heights (fly keeps re-sending)."""
+
+    level: ClassVar[int] = logging.WARNING
+    window: int
+    vehicles: tuple[str, ...]
+    allowed_s: float
+
+    def text(self) -> str:
+        return (f"return heights of window {self.window} not confirmed within "
+                f"{self.allowed_s:g} s by " + ", ".join(self.vehicles))
+
+
+@dataclass(frozen=True)
 class GeofenceBreach(Event):
     """Drones outside the polygon or above the ceiling; ``action`` is the show's policy."""
 

@@ -1338,3 +1338,52 @@ def param_io(params: FleetParams) -> tuple[object, object]:
         return True
 
     return echo, send
+
+
+class RtlSwitch:
+    """fly's side of :class:`RtlSwitcher`: the parameter hook installed from the show's start
+    until the last switch is confirmed, the events, and the report's rows (``rows``, updated in
+    place: one ``SwitchRecord.as_dict()`` per switch)."""
+
+    def __init__(self, plan: RtlPlan, params: FleetParams, keys: Sequence[tuple[int, int]],
+                 autopilots: Sequence[str], names: Sequence[str],
+                 rows: list[dict[str, object]]) -> None:
+        self.params = params
+        echo, send = param_io(params)
+        self.switcher = RtlSwitcher(plan, keys, autopilots, names, echo, send)
+        self.rows = rows
+        self._installed = False
+        self._late_told: set[int] = set()
+
+    def start(self) -> None:
+        """Install the PARAM_VALUE hook (the echoes) as the show starts."""
+        if not self._installed:
+            self.params.__enter__()
+            self._installed = True
+
+    def tick(self, t_show_s: float, now_s: float) -> list[object]:
+        """One show tick (:meth:`RtlSwitcher.tick`); the events to emit."""
+        from showctl.flight import events as ev
+
+        sw = self.switcher
+        if not self._installed:
+            return []
+        n_before = len(sw.records)
+        done = sw.tick(t_show_s, now_s)
+        out: list[object] = []
+        if len(sw.records) > n_before:
+            self.rows.append({})
+        if sw.records:
+            rec = sw.records[-1]
+            self.rows[-1] = rec.as_dict()
+            late = sw.late(t_show_s)
+            if late and rec.window not in self._late_told:
+                self._late_told.add(rec.window)
+                out.append(ev.RtlSwitchLate(rec.window, tuple(late), sw.plan.switch_s))
+        if done is not None and done.took_s is not None:
+            out.append(ev.RtlSwitched(done.window, done.start_s, done.took_s,
+                                      len(done.wanted)))
+        if not sw.active:
+            self.params.__exit__(None, None, None)
+            self._installed = False
+        return out

@@ -60,7 +60,7 @@ from showctl.flight.discovery import (
     unsigned_networks,
     warn_unsigned,
 )
-from showctl.flight.failsafe import apply_failsafe, policy_of, rtl_altitudes_m
+from showctl.flight.failsafe import RtlSwitch, apply_failsafe, policy_of, rtl_altitudes_m
 from showctl.flight.gate import gate_checks, measured_response, read_fleet_limits
 from showctl.flight.logs import StreamingFlyLog
 from showctl.flight.outcome import (
@@ -343,6 +343,9 @@ class Flight:
         self._refusal_step = "discovery"
         self.verdict_summary = ""
         self.gate_report: dict[str, Any] = {}
+        self.rtl_switch: RtlSwitch | None = None
+        """Per-formation return heights switched in flight (set before arming when the plan
+        has windows)."""
         self.flown_show: Show = show
         """The show as flown: ``limits`` lowered to the fleet's (set by the preflight gate)."""
         self.flown_response: VehicleResponse | None = None
@@ -628,12 +631,20 @@ class Flight:
         self.gate_report["link_loss"] = info
         vehicles = [self._vehicle(k) for k in range(self.n)]
         plan = None
-        if self.n <= FORECAST_MAX_DRONES:  # preflight's link_loss check, with the fleet's response
+        if self.n <= FORECAST_MAX_DRONES:  # preflight's link_loss check
             flavor = vehicles[0].autopilot.name if vehicles else "px4"
+            # the flight the gate simulates: full-state takes the lag and latency out of the
+            # law's loop (the ideal plant, so the heights are preflight's whatever the link's
+            # latency); the other modes fly through them (docs/flying.md, the forecast)
+            flown = None if self.cfg.setpoint == msgs.FULL_STATE else response
             rep = self._while_polling(
-                lambda: link_loss_report(self.show, autopilot=flavor, response=response))
+                lambda: link_loss_report(self.show, autopilot=flavor, response=flown))
             plan = rep.forecast.rtl
+            info["flight"] = "ideal (as the gate)" if flown is None else "measured response"
             info["forecast"] = rep.figures()
+            if plan is not None:
+                info["windows"] = plan.rows()
+                info["switch_s"] = plan.switch_s
             found = rep.finding()
             if found is not None:
                 info["finding"] = found.as_dict()
@@ -654,6 +665,11 @@ class Flight:
                 plan if plan is not None else rtl_altitudes_m(self.start_m[:, 2], policy).tolist(),
             )
         info["set"] = True
+        if plan is not None and plan.windows:  # the later windows' heights go out in flight
+            info["switches"] = []
+            self.rtl_switch = RtlSwitch(plan, params, self.keys,
+                                        [v.autopilot.name for v in vehicles],
+                                        [v.name() for v in vehicles], info["switches"])
         info["set_s"] = self.fleet.clock() - t_set  # types read, set, read back (fleet clock)
         info["vehicles"] = [
             {"vehicle": c.vehicle, "wanted": c.wanted, "read_back": c.read_back, "ok": c.ok,
@@ -969,6 +985,8 @@ class Flight:
             self.full_state = FullStateSender(self.fleet, self.keys, self.origin.heading_deg)
         self.controller = controller
         self.show_clock = TickClock(self.dt, now)
+        if self.rtl_switch is not None:
+            self.rtl_switch.start()
         self.max_position_age_s = 0.0
         self._emit(ev.ShowStarted(float(self.show.duration_s), self.cfg.rate_hz))
 
@@ -1046,6 +1064,10 @@ class Flight:
             )
             self.backend.send(sp)
         self._log(t, sp, pos, vel, age, cmd_pos)
+        if self.rtl_switch is not None:
+            for event in self.rtl_switch.tick(t, now):
+                assert isinstance(event, Event)
+                self._emit(event)
         live = self.phase == Phase.SHOW
         if live.any():
             self.max_position_age_s = max(self.max_position_age_s, float(age[live].max()))

@@ -191,3 +191,30 @@ def test_link_loss_policy_carried_out_by_each_vehicle(
             assert len(below), i
             waited = t_after[below[0]] - t_after[np.nonzero(over)[0][0]]
             assert 4.0 <= waited <= 6.5, (i, waited)
+
+
+# ---- per-formation return heights, switched in flight (fly SIGKILLed after a switch) --------
+@pytest.mark.timeout(400)
+def test_fly_switches_the_return_heights_per_formation_and_a_loss_flies_the_new_ones() -> None:
+    """``tests/preflight/data/vertical_swap.yaml`` on PX4: fly sends each formation's return
+    heights as it arrives (A under B, then A over B: the order of the two heights swaps), and
+    after fly is SIGKILLed with A standing over B each vehicle climbs to the height of that
+    window, returns, lands and disarms; the true minimum is the forecast's for that moment."""
+    from pathlib import Path
+
+    from test_link_loss_sigkill import _check_policy_carried_out, kill_mid_show
+
+    path = Path(__file__).resolve().parents[1] / "preflight" / "data" / "vertical_swap.yaml"
+    k = kill_mid_show(path, "px4", 37.0)
+    plan = k.forecast.rtl
+    assert plan is not None and len(plan.windows) >= 3
+    new, old = plan.heights_at(k.loss_s)
+    assert old is None  # the switch into A-over-B (t = 32 s) was over when fly died
+    assert new[0] > new[1] and plan.windows[1].altitudes_m[0] < plan.windows[1].altitudes_m[1]
+    assert np.allclose(k.rtl_alt_m, new)  # what the vehicles held: the switched heights
+    _check_policy_carried_out(k)  # each climbed to exactly those, and landed on its spot
+    true_min = float(np.min(np.linalg.norm(k.pos_m[:, 0] - k.pos_m[:, 1], axis=1)))
+    print(f"vertical swap px4: loss at {k.loss_s:.2f} s, true min {true_min:.3f} m, "
+          f"forecast {k.forecast.at(k.loss_s):.3f} m")
+    assert true_min > 3.0
+    assert true_min == pytest.approx(k.forecast.at(k.loss_s), rel=0.10)
