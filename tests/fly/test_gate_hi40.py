@@ -25,6 +25,7 @@ from showctl.link.autopilots import ardupilot, px4
 from showctl.link.messages import FULL_STATE
 from showctl.preflight import closed_loop_checks, static_checks
 from showctl.preflight.closed_loop import fly_simulated
+from showctl.preflight.live import link_loss_checks
 from showctl.show import load_show
 from showctl.sim.plant import VehicleResponse
 from sitl.params import ARDUPILOT_PARAMS, PX4_PARAMS
@@ -113,11 +114,20 @@ def test_hi40_passes_the_gate_with_each_emulator_flavour(flavor):
 
 
 def test_hi40_passes_preflight_on_the_default_thresholds():
+    """Every check of ``showctl preflight``, the link-loss forecast of both firmwares included
+    (nothing ignored)."""
     show = load_show(HI40)
     assert show.safety.min_distance_m == 3.0 and show.safety.max_vertical_speed_m_s == 2.0
     rep = static_checks(show)
     rep.extend(closed_loop_checks(show))
+    ll, reports = link_loss_checks(show)
+    rep.extend(ll)
     assert rep.passed, [f.message for f in rep.findings]
+    # a loss of the ground station at its worst moment keeps every pair above rho_min (1 m);
+    # measured: PX4 2.49 m, ArduCopter 1.74 m (below safety.min_distance_m: the verdict says so)
+    for ap, r in reports.items():
+        assert r.forecast.min_distance_m > show.controller.avoidance.rho_min, ap
+        assert r.verdict in ("ok", "below_min_distance"), ap
 
 
 def test_hi40_through_the_lag_is_refused_for_velocity_modes():
@@ -133,10 +143,7 @@ def test_hi40_through_the_lag_is_refused_for_velocity_modes():
 # ---- hi_40 flown on the emulator (one flight, several assertions) ---------------------------
 @pytest.fixture(scope="module")
 def hi40_flight():
-    # link_loss (the forecast of a total loss of the ground station) refuses every formation
-    # whose vehicles' own returns or landings cross, as hi_40's vertical ones do; that is the
-    # contingency's concern, not the planned show's: flown past it here, and recorded
-    return fly_sitl(HI40, flavor="px4", config=FlyConfig(ignore_checks=("link_loss",)))
+    return fly_sitl(HI40, flavor="px4", config=FlyConfig())  # every check, nothing ignored
 
 
 @pytest.mark.timeout(600)
@@ -145,7 +152,10 @@ def test_hi40_flies_to_completion(hi40_flight):
     assert run.error is None, f"{run.error!r}\n" + "\n".join(e.text() for e in run.events[-20:])
     assert run.report["outcome"] == "completed", run.report["reasons"]
     assert run.of(ev.GateChecked) and run.of(ev.ShowStarted)
-    assert run.report["ignored_checks"] == ["link_loss"]  # nothing else needed flying past
+    assert run.report["ignored_checks"] == []  # the link-loss forecast passed too
+    ll = run.report["link_loss"]
+    assert ll["set"] and all(v["ok"] for v in ll["vehicles"])
+    assert ll["forecast"]["min_distance_m"] > 1.0 and ll["windows"]  # the heights set, recorded
     assert not np.any(run.final["armed"]) and np.all(run.final["landed"])
 
 
