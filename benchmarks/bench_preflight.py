@@ -11,7 +11,8 @@ shorter show, and its growth exponent against N (1 = linear).
 (:func:`showctl.sim.metrics.step_separation`: the closest pair and the pairs within the
 avoidance distance ``d``) on frames of the same show (the reference's positions at the show's
 ``--frames`` times, velocities from the reference), through the compiled cell grid beside the
-KD-tree in the same run (best of ``--repeat``), with whether the two agree bit for bit.
+KD-tree in the same run (best of ``--repeat``), with whether the distances and pairs agree bit
+for bit, and on how many frames the two name different pairs among equally close ones.
 
 Run: ``python benchmarks/bench_preflight.py [--quick] [--whole]``.
 """
@@ -192,11 +193,17 @@ def monitor_figures(show: Any, frames: int, repeat: int) -> dict[str, Any]:
         res[f"{kernel}_ms_per_frame"] = round(1e3 * best_w / frames, 4)
         res[f"{kernel}_cpu_ms_per_frame"] = round(1e3 * best_c / frames, 4)
     res["speedup_cpu"] = round(res["numpy_cpu_ms_per_frame"] / res["numba_cpu_ms_per_frame"], 2)
+    pairs = list(zip(seps["numpy"], seps["numba"], strict=True))
     res["same_bits"] = all(
-        a.closest == b.closest and np.array_equal(a.pairs, b.pairs)
-        and np.array_equal(a.distance_m, b.distance_m)
-        and np.array_equal(a.closing_speed_m_s, b.closing_speed_m_s)
-        for a, b in zip(seps["numpy"], seps["numba"], strict=True))
+        (a.closest is None) == (b.closest is None)
+        and (a.closest is None or a.closest.distance_m == b.closest.distance_m)
+        and np.array_equal(a.pairs, b.pairs) and np.array_equal(a.distance_m, b.distance_m)
+        and np.array_equal(a.closing_speed_m_s, b.closing_speed_m_s) for a, b in pairs)
+    # a rigid grid has many equally close pairs: the grid names the lowest (i, j), the
+    # KD-tree its own pick among them (the same distance)
+    res["frames_closest_tie_named_differently"] = sum(
+        a.closest is not None and b.closest is not None
+        and (a.closest.i, a.closest.j) != (b.closest.i, b.closest.j) for a, b in pairs)
     res["frames_with_pairs_in_zone"] = sum(len(a.pairs) > 0 for a in seps["numba"])
     return res
 
