@@ -14,6 +14,7 @@ called, and the vehicles' parameters are read by :mod:`showctl.link.params`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -185,6 +186,55 @@ POLICIES: tuple[LinkLossAction, ...] = ("rtl", "land")
 
 
 @dataclass(frozen=True)
+class EstimateError:
+    """How far a firmware's own estimate puts a vehicle off where it believes it is, flying a
+    position target (its return home is one), as the stationary statistics of its estimator.
+
+    Attributes
+    ----------
+    vel_std_m_s, vel_tau_s
+        The velocity estimate's error: a Gauss-Markov walk, stationary std (m/s) and correlation
+        time (s). The velocity loop tracks the estimate, so the position loop (gain ``kp_per_s``,
+        1/s) holds the truth off its target by a filtered copy of it.
+    pos_std_m
+        The position estimate's own error, m (the vehicle flies to its estimate of the target).
+    kp_per_s
+        The horizontal position loop's gain, 1/s.
+    """
+
+    vel_std_m_s: float
+    vel_tau_s: float
+    pos_std_m: float
+    kp_per_s: float
+
+    @property
+    def std_m(self) -> float:
+        """One vehicle's true position off its believed one, per horizontal axis, m: the walk
+        through the position loop (de/dt = -kp e + b: variance ``s^2 tau / (kp (1 + kp
+        tau))``) and the position estimate's error, independent."""
+        s, tau, kp = self.vel_std_m_s, self.vel_tau_s, self.kp_per_s
+        walk = s * s * tau / (kp * (1.0 + kp * tau)) if s > 0 else 0.0
+        return math.sqrt(walk + self.pos_std_m**2)
+
+    def spread_m(self, k_sigma: float = 3.0) -> float:
+        """``k_sigma`` standard deviations of two vehicles' relative error along their line
+        (independent vehicles: sqrt(2) of one's), m."""
+        return k_sigma * math.sqrt(2.0) * self.std_m
+
+
+ESTIMATE_ERROR: dict[str, EstimateError] = {
+    "px4": EstimateError(vel_std_m_s=0.26, vel_tau_s=3.0, pos_std_m=0.19, kp_per_s=0.95),
+    "ardupilot": EstimateError(vel_std_m_s=0.0, vel_tau_s=1.0, pos_std_m=0.0, kp_per_s=1.0),
+}
+"""Per firmware. PX4 v1.16 SIH (EKF2), fitted on a recorded flight against SIH's GPS (the truth
+plus white noise, 0.2 m and 0.06-0.077 m/s): the velocity estimate errs by 0.25-0.28 m/s (std,
+correlation time 1.5-3.9 s), the position estimate by 0.18-0.20 m (its correlated part,
+correlation time 4-5 s); MPC_XY_P 0.95 (the default). ArduCopter: its recorded flight holds its
+position at zero velocity (no walk measured), so none is assumed. So a forecast flown by PX4
+comes true within ``spread_m()`` (3 sigma: 1.28 m) below its figure, not to the centimetre."""
+
+
+@dataclass(frozen=True)
 class LinkLossReport:
     """The forecast of a total loss of the ground station for a show, for one firmware.
 
@@ -260,12 +310,26 @@ class LinkLossReport:
         return Finding(LINK_LOSS_CHECK, f.drones, f.loss_t_s, f.min_distance_m,
                        self.thresholds.rho_min_m, self.message(), "m")
 
+    @property
+    def spread_m(self) -> float:
+        """How far below the forecast the truth may come from the firmware's estimate error
+        alone (:data:`ESTIMATE_ERROR`, 3 sigma of two vehicles' relative error), m."""
+        err = ESTIMATE_ERROR.get(self.autopilot)
+        return 0.0 if err is None else err.spread_m()
+
+    @property
+    def min_distance_low_m(self) -> float:
+        """The forecast's minimum less :attr:`spread_m`: the low end of what a flight of this
+        firmware may show after the loss, m."""
+        return max(0.0, self.forecast.min_distance_m - self.spread_m)
+
     def figures(self) -> dict[str, object]:
         """JSON-friendly figures (SI units in the names)."""
         f = self.forecast
         out: dict[str, object] = {
             "autopilot": self.autopilot, "action": self.action,
             "min_distance_m": f.min_distance_m, "loss_t_s": f.loss_t_s,
+            "min_distance_low_m": self.min_distance_low_m, "estimate_spread_m": self.spread_m,
             "drones": list(f.drones), "at_t_s": f.at_t_s, "verdict": self.verdict,
             "alternatives_m": dict(self.alternatives),
         }
