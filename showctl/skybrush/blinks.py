@@ -261,7 +261,11 @@ def _fade_candidates(tl: _Timeline, t0: float, end: float, c0: np.ndarray, c1: n
             est = (a - w * end) / (1.0 - w)
             prev = max([g0 for g0, _ in gaps if g0 < a] + [t0])
             frame = round(est * FPS) / FPS
-            cands = [frame, *_shifted(frame, half_s)[1:], round(est, 3), est, prev]
+            # fade times written by hand are round: the fade's length to the coarsest grid
+            # within 50 ms of the estimate (the estimate is off by a byte's rounding)
+            rounds = [end - round(round((end - est) / g) * g, _R) for g in SNAP_GRIDS_S]
+            cands = [*(c for c in rounds if abs(c - est) < 0.05), frame,
+                     *_shifted(frame, half_s)[1:], round(est, 3), est, prev]
         return list(dict.fromkeys(round(min(max(c, t0), end), _R) for c in cands))
     return []
 
@@ -351,8 +355,8 @@ def _first_passing(tl: _Timeline, gaps: list[tuple[float, float]], t0: float, p:
                 end = math.inf
             end = round(end, _R) if math.isfinite(end) else end
             c1 = tl.at(np.array([b]))[0] if math.isfinite(end) else c0
-            if b != end0:  # a fade's end: the colour reached there
-                j = int(np.searchsorted(tl.b, b - 1e-9))
+            if b != end0 and half > 0:  # a fade's end: the colour reached there (a CSV row
+                j = int(np.searchsorted(tl.b, b - 1e-9))  # holds it from there on)
                 c1 = np.rint(tl.left[j])
             fades: list[float | None] = [None]
             if math.isfinite(end) and np.any(c1 != c0):

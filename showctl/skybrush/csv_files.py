@@ -25,7 +25,7 @@ from showctl.skybrush.errors import InterchangeError
 from showctl.skybrush.frames import skybrush_to_show
 from showctl.skybrush.lights import LightPieces, pieces_from_lights, pieces_from_samples
 from showctl.skybrush.model import SkybrushShow
-from showctl.skybrush.skyc import drone_names, flown_sampler
+from showctl.skybrush.skyc import drone_names, flown_sampler, structural_times
 
 HEADER = "Time [msec],x [m],y [m],z [m],Red,Green,Blue"
 """The header line Skybrush Studio writes."""
@@ -171,9 +171,11 @@ class CsvExport:
 
 
 def write_csv(path: str | os.PathLike[str], show: Show, *, fps: float = 4.0) -> CsvExport:
-    """Write ``show``'s flown positions and colours as Skybrush CSV, sampled at ``fps`` and at
+    """Write ``show``'s flown positions and colours as Skybrush CSV, sampled at ``fps``, at
     every colour edge (:func:`colour_edges_ms`: a row there keeps a blink's or a step's edge,
-    which a reader holds each row's colour from).
+    which a reader holds each row's colour from) and at every instant the reference changes form
+    (:func:`~showctl.skybrush.skyc.structural_times`, to the ms: keyframe arrivals, hold ends,
+    motion starts and ends, where the import looks for the keyframes).
 
     ``path`` ending in ``.zip``: one ZIP of the files (as Skybrush Studio exchanges them);
     otherwise a new (or empty) directory, created atomically. Times are integer ms, positions
@@ -184,7 +186,8 @@ def write_csv(path: str | os.PathLike[str], show: Show, *, fps: float = 4.0) -> 
     dur = float(show.duration_s)
     step_ms = 1000.0 / fps
     t_ms = np.unique(np.concatenate([np.round(np.arange(0.0, dur * 1000.0 + 1e-6, step_ms)),
-                                     [round(dur * 1000.0)], colour_edges_ms(show)]))
+                                     [round(dur * 1000.0)], colour_edges_ms(show),
+                                     np.round(structural_times(show) * 1000.0)]))
     t = t_ms / 1000.0
     pos, _ = flown_sampler(show)(t)
     rgb = np.zeros((len(t), show.n, 3), dtype=int)

@@ -137,3 +137,33 @@ def test_slow_moves_keep_their_keyframes(tmp_path: Path, fmt: str, name: str) ->
     np.testing.assert_allclose(b.reference.hold_s, [3, 4, 0])
     t = np.arange(0.0, a.duration_s, 0.01)
     assert float(np.max(np.linalg.norm(flown(a, t) - flown(b, t), axis=-1))) < 0.005
+
+
+OFF_GRID_SHOW = """\
+version: 1
+name: keyframes between the CSV samples
+drones: 3
+graph: {kind: complete}
+altitude_m: 5
+formations:
+  - {t: 0, hold_s: 2.13, offsets: [[0, 0, 0], [4, 0, 0], [8, 0, 0]]}
+  - {t: 9.37, hold_s: 1.11, offsets: [[1, 3, 6], [5, 2, 7], [9, 3, 5]]}
+  - {t: 17.93, offsets: [[0, 0, 0], [4, 0, 0], [8, 0, 0]]}
+duration_s: 19.01
+"""
+
+
+def test_csv_rows_at_keyframes_bring_them_back(tmp_path: Path) -> None:
+    """Keyframe arrivals and hold ends between the 0.25 s rows: the CSV export adds a row at
+    each, and the import recovers the very keyframes (not stop-and-go ones) to 1 mm."""
+    src = tmp_path / "off.yaml"
+    src.write_text(OFF_GRID_SHOW, encoding="utf-8")
+    out = tmp_path / "off_csv"
+    assert cli("export", str(src), "--format", "csv", "--out", str(out))[0] == 0
+    yml = tmp_path / "back.yaml"
+    assert cli("import", str(out), "--out", str(yml))[0] == 0
+    a, b = load_show(src), load_show(yml)
+    np.testing.assert_allclose(b.reference.keyframe_times_s, [0, 9.37, 17.93])
+    np.testing.assert_allclose(b.reference.hold_s, [2.13, 1.11, 0])
+    t = np.arange(0.0, a.duration_s, 0.01)
+    assert float(np.max(np.linalg.norm(flown(a, t) - flown(b, t), axis=-1))) < 0.001
