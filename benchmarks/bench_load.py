@@ -5,7 +5,9 @@ keyframe, 0.1 m, about 460 KB), written to a temporary file and loaded with ``lo
 through both YAML paths of :mod:`showctl.show.read` in the same run: the pure-Python path is the
 baseline (it was the only one). Each figure is the median of ``--repeat`` loads; ``yaml_s`` is the
 YAML stage alone (``load_with_lines``), ``load_s`` the whole ``load_show`` (YAML, schema, cross
-checks, reference). Target: ``load_s`` under 0.3 s with libyaml.
+checks, reference); ``load_cpu_s`` is the least thread CPU time of the same loads (on a shared
+machine the wall time measures the other users too). Target: ``load_s`` under 0.3 s with
+libyaml.
 
 Run: ``python benchmarks/bench_load.py [--drones N] [--keyframes K] [--repeat R]``.
 """
@@ -48,12 +50,23 @@ def show_text(drones: int, keyframes: int, seed: int = 0) -> str:
 
 
 def median_s(fn: Callable[[], Any], repeat: int) -> float:
+    """Median wall time of ``repeat`` calls, s."""
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def best_cpu_s(fn: Callable[[], Any], repeat: int) -> float:
+    """Least thread CPU time of ``repeat`` calls, s (what waiting for a core leaves out)."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.thread_time()
+        fn()
+        times.append(time.thread_time() - t0)
+    return min(times)
 
 
 def main() -> None:
@@ -85,11 +98,13 @@ def main() -> None:
             runs[name] = {
                 "yaml_s": round(median_s(parse, args.repeat), 4),
                 "load_s": round(median_s(load, args.repeat), 4),
+                "load_cpu_s": round(best_cpu_s(load, args.repeat), 4),
             }
         read.PREFER_C_LOADER = True
     finally:
         os.unlink(path)
     out: dict[str, Any] = {
+        "load_average_1_5_15_min": list(os.getloadavg()),
         "drones": args.drones,
         "keyframes": args.keyframes,
         "file_kb": round(len(text.encode("utf-8")) / 1000, 1),
@@ -103,6 +118,7 @@ def main() -> None:
         out["speedup_load"] = round(base["load_s"] / fast["load_s"], 1)
         out["speedup_yaml"] = round(base["yaml_s"] / fast["yaml_s"], 1)
         out["meets_target"] = fast["load_s"] < TARGET_S
+        out["meets_target_cpu"] = fast["load_cpu_s"] < TARGET_S
     print(dumps_json(out))
 
 
