@@ -37,7 +37,7 @@ See ``docs/architecture.md`` for the stability argument. Pure numpy apart from
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -68,6 +68,23 @@ MAX_STEP_S = 0.5
 integrate the commanded state over the stall in one step), s."""
 MAX_AGE_PREDICTION_S = 0.5
 """Telemetry ages are compensated up to this (older states are stale: predicted elsewhere), s."""
+MEASURED_FILTER_LAG_S = 0.0
+"""The velocity-loop lag the filter on the measured states predicts with, s. The streamed state
+leads the commanded one by each vehicle's response lag, so the lag is taken out: a change of
+the commanded acceleration reaches the vehicle through the setpoint's acceleration
+feed-forward and its led velocity, at once (the fitted PX4 flavour, driven through the lead by
+random acceleration steps: 2.5 s predictions from the vehicle's state off by 0.68 m at the
+median with no lag, 2.63 m with the autopilot's 0.55 s). With the autopilot's lag the filter
+foresaw a velocity still building that the vehicle never flew, read its all-brake fallback as
+unsafe and let commands through that did no worse than braking (the lossy antipodal swap: true
+minimum 0.76 m in a replay against the fitted vehicles, 0.78 m on the emulator). The latency
+stays the fleet's measured one."""
+TRACKING_ALLOWANCE_M = 0.15
+"""How far a vehicle may stand off where the model says it is, m, allowed for (not proven) by
+the filter on the measured states: twice this (both drones of a pair) is added to its
+``margin_m``. The median of ``|mismatch|`` over the lossy antipodal swap on the fitted
+vehicles (PX4 0.145-0.179 m in replays; at the fast closest passes it reaches 1 m, more than
+any margin that leaves the swap room to finish)."""
 
 
 @dataclass(frozen=True)
@@ -97,6 +114,14 @@ class FullStateSetpoints:
     full: BoolArray
     resynced: BoolArray
     rgb: npt.NDArray[Any] | None = None
+
+
+def measured_barrier_params(barrier: BarrierParams) -> BarrierParams:
+    """The parameters of the filter on the measured states from the law's ``barrier``: the
+    vehicles' response without the lag the lead takes out (:data:`MEASURED_FILTER_LAG_S`; the
+    latency and the loss kept), and ``2 TRACKING_ALLOWANCE_M`` more margin."""
+    return replace(barrier, response=replace(barrier.response, lag_s=MEASURED_FILTER_LAG_S),
+                   margin_m=barrier.margin_m + 2.0 * TRACKING_ALLOWANCE_M)
 
 
 def predict_measured(
@@ -259,8 +284,12 @@ class CommandedState:
         self._hist_v = np.zeros((depth, self.n, 3))
         self._hist_t = np.full(depth, -np.inf)
         self._rows = np.arange(self.n)
-        # the compiled decision with numba (the same commands: tests/kernel/test_barrier_kernel.py)
-        self.filter = barrier_filter(barrier, self.n) if barrier is not None else None
+        self.filter = None
+        """The filter on the measured states (``barrier``: the law's parameters with
+        :data:`MEASURED_FILTER_LAG_S` and the margin of :data:`TRACKING_ALLOWANCE_M`; compiled
+        with numba, the same commands: ``tests/kernel/test_barrier_kernel.py``), or None."""
+        if barrier is not None:
+            self.filter = barrier_filter(measured_barrier_params(barrier), self.n)
 
     def model(self) -> tuple[FloatArray, FloatArray]:
         """Where each vehicle should be now, ``(N, 3)`` m and m/s: the setpoint streamed its
