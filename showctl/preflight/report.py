@@ -401,8 +401,12 @@ def check_lines(report: PreflightReport, show: Any = None) -> list[CheckLine]:
                 rel = spec[3]
             elif w.value is not None and w.limit is not None:
                 rel = ">=" if w.value < w.limit else "<="
+            quantity = spec[1] if spec else check.replace("_", " ")
+            if "horizontal speed" in quantity and "vertical speed" in w.message:
+                # sim_speed / mc_speed: the worst finding is the vertical one
+                quantity = quantity.replace("horizontal speed", "vertical speed")
             lines.append(CheckLine(
-                check, False, len(fs), spec[1] if spec else check.replace("_", " "),
+                check, False, len(fs), quantity,
                 w.value, w.limit, w.unit, _margin(w.value, w.limit, rel), rel, w.t_s, w.drones,
                 w.trial))
             continue

@@ -45,3 +45,16 @@ def test_takeoff_landing_and_battery_name_their_keys() -> None:
     assert "safety.min_distance_m" in takeoff_check(show)[0].message
     assert "safety.min_distance_m" in landing_check(show)[0].message
     assert "safety.battery_flight_time_s" in battery_check(show)[0].message
+
+
+def test_simulated_speed_line_says_vertical_when_the_vertical_speed_failed() -> None:
+    """A sim_speed finding about the vertical speed: the summary line says vertical (it said
+    'simulated max horizontal speed 3.28 m/s > 2 m/s' for the climb of the tutorial)."""
+    from showctl.preflight.report import Finding, PreflightReport, check_lines
+
+    f = Finding("sim_speed", (21,), 16.0, 3.28, 2.0,
+                "simulated show: drone 21 vertical speed 3.28 m/s at t = 16.00 s (limit 2 m/s)",
+                "m/s")
+    rep = PreflightReport(show="x", checks=["sim_speed"], findings=[f])
+    line = next(c for c in check_lines(rep) if c.check == "sim_speed")
+    assert line.text().startswith("simulated max vertical speed 3.28 m/s > 2 m/s")
