@@ -95,7 +95,7 @@ def run_one(
     verbose: bool = False,
     backend: str = "pymavlink",
     profile: str | None = None,
-    batching: bool = True,
+    path: str = "vector",
     streams: str = "stock",
 ) -> dict[str, Any]:
     """Fly one N-drone show against a separate emulator process; return the figures."""
@@ -143,8 +143,7 @@ def run_one(
         fleet = open_mavsdk_fleet(udp)
     else:
         fleet = open_fleet(udp=udp, flavor="auto")
-        for net in fleet.networks:
-            net.batching = batching
+        set_path(fleet, path)
     emu = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         if emu_core is not None:
@@ -174,7 +173,7 @@ def run_one(
         if profile:
             import cProfile
 
-            prof = cProfile.Profile(time.process_time)
+            prof = cProfile.Profile()  # the C timer: a Python timer function triples the overhead
         show_cpu = _instrument_show_ticks(flight, prof)
         try:
             flight.run()
@@ -270,20 +269,32 @@ def _instrument_show_ticks(flight: Any, prof: Any = None) -> _ShowCpu:
     return rec
 
 
-def link_driven(n: int, ticks: int, batching: bool, flavor: str = "px4") -> dict[str, Any]:
+PATHS = ("vector", "packet", "object")
+"""The link layer's receive/send paths: ``vector`` (many datagrams per call, checked and decoded
+as arrays), ``packet`` (one ``recvfrom`` per datagram, the telemetry decoded with ``struct``: the
+previous path, the baseline) and ``object`` (pymavlink objects per message)."""
+
+
+def set_path(fleet: Any, path: str) -> None:
+    """Put every network of ``fleet`` on one of :data:`PATHS`."""
+    for net in fleet.networks:
+        net.batching = path != "object"
+        net.vector = path == "vector"
+
+
+def link_driven(n: int, ticks: int, path: str, flavor: str = "px4") -> dict[str, Any]:
     """fly's link layer at ``n`` vehicles, stepped: per 50 ms tick the emulator (in this thread,
     not counted) runs its 5 physics steps and telemetry, then fly's side (counted, thread CPU):
     :meth:`Fleet.poll` reads and decodes everything that arrived, ``show_states`` and one
     full-state setpoint per vehicle (:meth:`Fleet.send_full_state`, which the emulator reads in
-    the next tick). ``batching`` False: the per-object path (pymavlink objects per message)."""
+    the next tick). ``path``: one of :data:`PATHS`."""
     from showctl.link.fleet import open_fleet
     from sitl import Emulator, EmulatorConfig, free_udp_ports, loop
 
     networks = max(1, math.ceil(n / 250))
     port = free_udp_ports(networks)[0]
     fleet = open_fleet(udp=[f"127.0.0.1:{port + k}" for k in range(networks)], flavor="auto")
-    for net in fleet.networks:
-        net.batching = batching
+    set_path(fleet, path)
     emu = Emulator(EmulatorConfig(
         n_vehicles=n, flavor=flavor, shared_port=port, networks=networks,
         stream_hz=dict(SHOW_STREAMS), truth_hz=0.0, gps_fix_delay_s=0.5, ekf_ready_delay_s=0.5,
@@ -306,6 +317,7 @@ def link_driven(n: int, ticks: int, batching: bool, flavor: str = "px4") -> dict
         fleet.poll(0.0)
     keys = fleet.keys()
     cpu: list[float] = []
+    parts: dict[str, list[float]] = {"poll": [], "states": [], "send": []}
     received0 = fleet.messages_received()
     z = np.zeros((len(keys), 3))
     pos = np.tile([0.0, 0.0, -5.0], (len(keys), 1))
@@ -313,16 +325,21 @@ def link_driven(n: int, ticks: int, batching: bool, flavor: str = "px4") -> dict
         emulator_tick()
         c0 = time.thread_time()
         fleet.poll(0.0)
+        c1 = time.thread_time()
         fleet.show_states(keys, 0.0)
+        c2 = time.thread_time()
         fleet.send_full_state(keys, pos, z, z)
-        cpu.append(time.thread_time() - c0)
+        c3 = time.thread_time()
+        cpu.append(c3 - c0)
+        for name, dt in zip(parts, (c1 - c0, c2 - c1, c3 - c2), strict=True):
+            parts[name].append(dt)
     received = fleet.messages_received() - received0
     for link in emu.links:
         link.close()
     fleet.close()
     a = np.array(cpu)
     return {
-        "batching": batching,
+        "path": path,
         "vehicles": n,
         "heard": len(keys),
         "ticks": ticks,
@@ -331,6 +348,10 @@ def link_driven(n: int, ticks: int, batching: bool, flavor: str = "px4") -> dict
         "link_cpu_per_tick_p50_ms": round(float(np.percentile(a, 50)) * 1e3, 3),
         "link_cpu_per_tick_p99_ms": round(float(np.percentile(a, 99)) * 1e3, 3),
         "link_cpu_fraction_at_20_hz": round(float(a.mean()) * 20.0, 4),
+        "cpu_per_tick_p50_ms_by_part": {
+            k: round(float(np.percentile(v, 50)) * 1e3, 3) for k, v in parts.items()
+        },
+        "load_average_1min": round(os.getloadavg()[0], 2),
     }
 
 
@@ -362,6 +383,7 @@ def main() -> None:
         "--baseline", action="store_true",
         help="also fly each size with the fleet's per-object path (Network.batching off)",
     )  # fmt: skip
+    ap.add_argument("--path", default="vector", choices=PATHS, help="the link path to fly")
     ap.add_argument(
         "--mavsdk-sizes",
         default="",
@@ -374,10 +396,7 @@ def main() -> None:
     args = ap.parse_args()
     link_runs = []
     for n in (int(x) for x in args.link_sizes.split(",") if x):
-        link_runs.append({
-            "batched": link_driven(n, 200, True),
-            "baseline_per_object": link_driven(n, 200, False),
-        })  # fmt: skip
+        link_runs.append({path: link_driven(n, 200, path) for path in PATHS})
         print(json.dumps(link_runs[-1]), file=sys.stderr)
     cores = sorted(os.sched_getaffinity(0))
     fly_core = cores[0]
@@ -386,7 +405,8 @@ def main() -> None:
     results: list[dict[str, Any]] = []
     baseline_results: list[dict[str, Any]] = []
     for n in (int(x) for x in args.sizes.split(",") if x):
-        for batching in (True, False) if args.baseline else (True,):
+        for path in ("vector", "packet") if args.baseline else (args.path,):
+            batching = path == "vector"
             r = run_one(
                 n,
                 flavor=args.flavor,
@@ -396,9 +416,9 @@ def main() -> None:
                 verbose=args.verbose,
                 profile=args.profile if batching else None,
                 streams=args.streams,
-                batching=batching,
+                path=path,
             )
-            (results if batching else baseline_results).append(r)
+            (results if batching or not args.baseline else baseline_results).append(r)
             print(json.dumps({"baseline": not batching, **r}), file=sys.stderr)
     mv_results = []
     for n in (int(x) for x in args.mavsdk_sizes.split(",") if x):

@@ -46,6 +46,7 @@ import selectors
 import socket
 import struct
 import time
+from collections import namedtuple
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +57,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from pymavlink.generator.mavcrc import x25crc
 
 from showctl.errors import LinkError, UsageError
+from showctl.link import batch as mb
 from showctl.link.messages import GCS_COMPID, GCS_SYSID
 
 _MAGIC_V1 = 0xFE
@@ -79,7 +81,6 @@ _CRC_EXTRA: dict[int, bytes] = {
 _LPN_ID = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 _LPN = mav.MAVLink_local_position_ned_message.unpacker
 _LPN_PAD = bytes(_LPN.size)
-_CRC = struct.Struct("<H")
 
 
 class StructMessage:
@@ -112,6 +113,30 @@ def _struct_decoders() -> dict[int, tuple[struct.Struct, tuple[str, ...], str]]:
 
 
 _STRUCT_DECODE = _struct_decoders()
+
+
+def _record_types() -> dict[int, tuple[struct.Struct, Any]]:
+    """Message id -> (payload unpacker, named tuple class with ``get_type()``) of the messages of
+    :data:`_STRUCT_DECODE`: the vector path's decoded messages (``struct``'s values, which are
+    pymavlink's)."""
+    out: dict[int, tuple[struct.Struct, Any]] = {}
+    for mid in _STRUCT_DECODE:
+        cls = mav.mavlink_map[mid]
+        base = namedtuple(cls.msgname.title().replace("_", ""), cls.ordered_fieldnames)  # type: ignore[misc]  # noqa: PYI024
+        name = cls.msgname
+        nt = type(base.__name__, (base,), {"__slots__": (), "get_type": lambda self, n=name: n})
+        out[mid] = (cls.unpacker, nt)
+    return out
+
+
+_RECORD_TYPES = _record_types()
+_RECORD_WIDTH = max(u.size for u, _ in _RECORD_TYPES.values())
+
+
+def record_types() -> dict[int, tuple[struct.Struct, Any]]:
+    """Message id -> (unpacker, named tuple class) decoded from the receive buffer by the vector
+    path (the telemetry fly reads every second)."""
+    return _RECORD_TYPES
 
 
 class LocalPositionNed(NamedTuple):
@@ -307,21 +332,25 @@ def payload_dtype(cls: Any) -> np.dtype[Any]:
     return np.dtype([(f, "<" + codes[c]) for f, c in zip(names, items, strict=True)])
 
 
-def frame_many(
+def frame_array(
     cls: Any, records: np.ndarray, seq: np.ndarray, src_system: int, src_component: int
-) -> list[bytes]:
-    """Unsigned MAVLink 2 frames of message ``cls`` from one sender: ``records`` the ``(M,)``
-    payloads (:func:`payload_dtype`), ``seq`` each frame's sequence number. The bytes pymavlink's
-    ``pack`` gives (trailing zero bytes of each payload trimmed, CRC with CRC_EXTRA)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unsigned MAVLink 2 frames of message ``cls`` from one sender, as one array: ``records``
+    the ``(M,)`` payloads (:func:`payload_dtype`), ``seq`` each frame's sequence number.
+
+    Returns
+    -------
+    frames, lengths
+        ``(M, 12 + width)`` uint8, frame ``k`` in ``frames[k, :lengths[k]]``: the bytes
+        pymavlink's ``pack`` gives (trailing zero bytes of each payload trimmed, the CRC with
+        CRC_EXTRA by :func:`showctl.link.batch.crc_rows`)."""
     m = len(records)
-    if m == 0:
-        return []
     body = np.ascontiguousarray(records).view(np.uint8).reshape(m, -1)
     width = body.shape[1]
     nz = body != 0
     length = width - np.argmax(nz[:, ::-1], axis=1)
     length[~nz.any(axis=1)] = 1  # an all-zero payload keeps one byte
-    full = np.zeros((m, 10 + width), dtype=np.uint8)
+    full = np.zeros((m, 12 + width), dtype=np.uint8)
     msg_id = int(cls.id)
     full[:, 0] = _MAGIC_V2
     full[:, 1] = length
@@ -331,19 +360,23 @@ def frame_many(
     full[:, 7] = msg_id & 0xFF
     full[:, 8] = (msg_id >> 8) & 0xFF
     full[:, 9] = msg_id >> 16
-    full[:, 10:] = body
-    blob = full.tobytes()
-    view = memoryview(blob)
-    stride = 10 + width
-    extra = _CRC_EXTRA[msg_id]
-    crc, pack_crc = _mcrf4xx, _CRC.pack
-    out: list[bytes] = []
-    for r, n in enumerate((10 + length).tolist()):
-        start = r * stride
-        out.append(
-            blob[start : start + n] + pack_crc(crc(extra, crc(view[start + 1 : start + n], 0xFFFF)))
-        )
-    return out
+    full[:, 10 : 10 + width] = body
+    end = (10 + length).astype(np.int64)
+    rows = np.arange(m, dtype=np.int64)
+    crc = mb.crc_rows(full, rows, end, np.full(m, int(cls.crc_extra), dtype=np.int64))
+    full[rows, end] = crc & 0xFF  # over the trimmed zeros
+    full[rows, end + 1] = crc >> 8
+    return full, end + 2
+
+
+def frame_many(
+    cls: Any, records: np.ndarray, seq: np.ndarray, src_system: int, src_component: int
+) -> list[bytes]:
+    """The frames of :func:`frame_array` as one ``bytes`` each."""
+    if len(records) == 0:
+        return []
+    full, n = frame_array(cls, records, seq, src_system, src_component)
+    return [full[k, :ln].tobytes() for k, ln in enumerate(n.tolist())]
 
 
 def packet_header(pkt: bytes | bytearray) -> tuple[int, int, int, int, bool]:
@@ -376,6 +409,9 @@ class LinkCounters:
     """sysid -> times its pinned address moved."""
     link_failures: int = 0
     """TCP connections that closed or failed."""
+    truncated: int = 0
+    """UDP datagrams longer than a receive row (:data:`showctl.link.batch.ROW_BYTES`): what was
+    read of them is taken the per-packet way (their last frame fails its CRC)."""
     bad_signature: dict[int, int] = field(default_factory=dict)
     """sysid -> packets rejected for a missing or wrong signature."""
     unsigned_while_signing: dict[int, int] = field(default_factory=dict)
@@ -390,6 +426,8 @@ class _Endpoint:
     def __init__(self, spec: EndpointSpec, network: Network) -> None:
         self.spec = spec
         self.network = network
+        self.index = len(network.endpoints)
+        """Position in its network's ``endpoints``."""
         self.buf = bytearray()  # TCP stream reassembly
         self.sock: socket.socket | None = self._open()
         self.up = True
@@ -581,6 +619,70 @@ def _address(ep: _Endpoint, addr: Any) -> str:
     return f"{ep.spec.kind} {ep} from {addr[0]}:{addr[1]}"
 
 
+@dataclass
+class RxBatch:
+    """Authenticated, routed MAVLink 2 frames of one network, one per row of ``data``, in the
+    order read (the vector path's hand-over to :attr:`Network.batch_handler`).
+
+    Attributes
+    ----------
+    net
+        The network.
+    data
+        The receive buffer: frame ``j`` is ``data[rows[j], :12 + payload_len[j]]`` (+ 13 when
+        signed); bytes after it are not the frame's.
+    rows, sysid, compid, msgid, seq, signed, payload_len
+        ``(M,)`` per frame.
+    """
+
+    net: Network
+    data: np.ndarray
+    rows: np.ndarray
+    sysid: np.ndarray
+    compid: np.ndarray
+    msgid: np.ndarray
+    seq: np.ndarray
+    signed: np.ndarray
+    payload_len: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def packet(self, j: int) -> bytearray:
+        """Frame ``j``'s bytes."""
+        n = 12 + int(self.payload_len[j]) + (_SIG_LEN if self.signed[j] else 0)
+        return bytearray(self.data[int(self.rows[j]), :n].tobytes())
+
+    def messages(self, sel: np.ndarray) -> list[Any]:
+        """The messages of frames ``sel``, in that order: those of :func:`record_types` as
+        named tuples from their zero-padded payloads (fields as pymavlink's object has them),
+        the others through :meth:`Network.decode` (None: undecodable)."""
+        kinds = record_types()
+        mids = self.msgid[sel].tolist()
+        rec = [m in kinds for m in mids]
+        out: list[Any] = []
+        if any(rec):
+            width = _RECORD_WIDTH
+            pay = self.payloads(sel, width)
+            mv = pay.reshape(-1).data
+            self.net.counters.decoded += sum(rec)
+        for j, (mid, r) in enumerate(zip(mids, rec, strict=True)):
+            if r:
+                unpacker, nt = kinds[mid]
+                out.append(nt._make(unpacker.unpack_from(mv, j * width)))
+            else:
+                k = int(sel[j])
+                out.append(self.net.decode(self.packet(k), mid, bool(self.signed[k])))
+        return out
+
+    def payloads(self, sel: np.ndarray, size: int) -> np.ndarray:
+        """``(len(sel), size)`` the payloads of frames ``sel``, zero-padded to ``size`` bytes
+        (MAVLink 2 trims trailing zero bytes off a payload)."""
+        p: np.ndarray = self.data[self.rows[sel], 10 : 10 + size].copy()
+        p[np.arange(size)[None, :] >= self.payload_len[sel][:, None]] = 0
+        return p
+
+
 class Network:
     """One MAVLink system-id space over one or more endpoints.
 
@@ -638,8 +740,21 @@ class Network:
         self.endpoints: list[_Endpoint] = []
         self.routes: dict[int, tuple[_Endpoint, Any]] = {}
         """sysid -> its pinned (endpoint, address)."""
-        self.route_heard_s: dict[int, float] = {}
+        self._heard_s = np.full(256, -np.inf)
         """sysid -> when its pinned address last sent an authenticated packet (clock s)."""
+        self._route_ep = np.full(256, -1, dtype=np.int64)
+        self._route_key = np.full(256, -2, dtype=np.int64)
+        """sysid -> its pinned endpoint's index and address key (:func:`batch.addr_key`), the
+        vector path's copy of ``routes``."""
+        self.vector = True
+        """Read UDP endpoints many datagrams per call and check, route and hand them over as
+        arrays (:meth:`receive_many`); send packed frames with one call per endpoint. False: one
+        ``recvfrom``/``sendto`` per packet (the previous path, a benchmark baseline)."""
+        self.batch_handler: Callable[[RxBatch, float], np.ndarray] | None = None
+        """Takes the vector path's authenticated, routed frames as arrays (the fleet); returns
+        which it consumed. It consumes all frames of a sysid or none: the rest are handed to
+        ``handle`` one by one, in order."""
+        self._rx: mb.RecvBuffer | None = None
         self.claims: dict[int, dict[str, float]] = {}
         """sysid -> {address in words: last time} of authenticated HEARTBEATs from addresses
         other than the pinned one (discovery refuses a sysid heard from two live addresses)."""
@@ -749,6 +864,17 @@ class Network:
             return "signature"  # replayed or too old (pymavlink's replay window)
         return None
 
+    @property
+    def route_heard_s(self) -> dict[int, float]:
+        """sysid -> when its pinned address last sent an authenticated packet (clock s)."""
+        heard = np.flatnonzero(np.isfinite(self._heard_s))
+        return {int(s): float(self._heard_s[s]) for s in heard}
+
+    def _pin(self, sysid: int, ep: _Endpoint, addr: Any) -> None:
+        self.routes[sysid] = (ep, addr)
+        self._route_ep[sysid] = ep.index
+        self._route_key[sysid] = mb.addr_key(addr) if ep.spec.kind == "udp" else -1
+
     def receive(
         self, ep: _Endpoint, handle: Callable[[int, Any, bytearray], None], now_s: float
     ) -> None:
@@ -757,77 +883,265 @@ class Network:
 
         ``message`` is None for packets not in ``decode_ids``.
         """
-        c = self.counters
-        tlog = self.tlog
         wall = time.time()
         for pkt, addr in ep.read():
-            c.packets += 1
-            if tlog is not None:
-                tlog.write(pkt, wall)
-            why = self.authenticate(pkt)
-            sysid, _compid, msgid, _seq, signed = packet_header(pkt)
-            if why is not None:
-                if why == "crc":
-                    c.bad_crc += 1
-                else:
-                    d = c.unsigned_while_signing if why == "unsigned" else c.bad_signature
-                    d[sysid] = d.get(sysid, 0) + 1
-                continue
-            c.authenticated += 1
-            if sysid == 0 or sysid == GCS_SYSID:
-                continue
-            route = self.routes.get(sysid)
-            if route is None:
-                if msgid != mav.MAVLINK_MSG_ID_HEARTBEAT:  # a system is pinned by its HEARTBEAT
-                    c.foreign[sysid] = c.foreign.get(sysid, 0) + 1
-                    continue
-                self.routes[sysid] = (ep, addr)
-            elif route[0] is not ep or route[1] != addr:
-                if msgid == mav.MAVLINK_MSG_ID_HEARTBEAT:
-                    self.claims.setdefault(sysid, {})[_address(ep, addr)] = now_s
-                silent = now_s - self.route_heard_s.get(sysid, -math.inf) >= MOVE_AFTER_SILENT_S
-                unsigned_ok = msgid == mav.MAVLINK_MSG_ID_HEARTBEAT and (silent or not route[0].up)
-                if not (self.signing_key is not None or unsigned_ok):
-                    c.foreign[sysid] = c.foreign.get(sysid, 0) + 1
-                    continue
-                old = _address(*route)
-                self.routes[sysid] = (ep, addr)
-                c.address_moves[sysid] = c.address_moves.get(sysid, 0) + 1
-                if self.on_address_moved is not None:
-                    self.on_address_moved(sysid, old, _address(ep, addr))
-            self.route_heard_s[sysid] = now_s
-            if self.signing_key is None and signed:
-                c.signed_without_key[sysid] = c.signed_without_key.get(sysid, 0) + 1
-            if self.decode_ids is not None and msgid not in self.decode_ids:
-                handle(sysid, None, pkt)
-                continue
-            if pkt[0] == _MAGIC_V2 and self.batching:
-                if msgid == _LPN_ID:  # the loop's stream: a named tuple of the payload
-                    end = len(pkt) - (_SIG_LEN if signed else 0) - 2
-                    payload = bytes(pkt[10:end])
-                    if len(payload) < _LPN.size:
-                        payload += _LPN_PAD[len(payload) :]
-                    c.decoded += 1
-                    handle(sysid, LocalPositionNed._make(_LPN.unpack(payload)), pkt)
-                    continue
-                dec = _STRUCT_DECODE.get(msgid)
-                if dec is not None:
-                    unpacker, names, mtype = dec
-                    end = len(pkt) - (_SIG_LEN if signed else 0) - 2
-                    payload = bytes(pkt[10:end])
-                    if len(payload) < unpacker.size:
-                        payload += bytes(unpacker.size - len(payload))
-                    c.decoded += 1
-                    fields = dict(zip(names, unpacker.unpack(payload), strict=True))
-                    handle(sysid, StructMessage(mtype, fields), pkt)
-                    continue
-            try:
-                msg = self._parser.decode(pkt)
-            except mav.MAVError:
-                c.bad_crc += 1  # authenticated but undecodable (cannot happen for a good CRC)
-                continue
-            c.decoded += 1
+            self._receive_packet(ep, pkt, addr, handle, now_s, wall)
+
+    def _receive_packet(
+        self, ep: _Endpoint, pkt: bytearray, addr: Any,
+        handle: Callable[[int, Any, bytearray], None], now_s: float, wall: float,
+    ) -> None:  # fmt: skip
+        """One packet the per-packet way: count, log, authenticate, route, decode, hand over."""
+        c = self.counters
+        c.packets += 1
+        if self.tlog is not None:
+            self.tlog.write(pkt, wall)
+        why = self.authenticate(pkt)
+        sysid, _compid, msgid, _seq, signed = packet_header(pkt)
+        if why is not None:
+            if why == "crc":
+                c.bad_crc += 1
+            else:
+                d = c.unsigned_while_signing if why == "unsigned" else c.bad_signature
+                d[sysid] = d.get(sysid, 0) + 1
+            return
+        c.authenticated += 1
+        if sysid == 0 or sysid == GCS_SYSID:
+            return
+        if not self._route(ep, addr, sysid, msgid, now_s):
+            return
+        if self.signing_key is None and signed:
+            c.signed_without_key[sysid] = c.signed_without_key.get(sysid, 0) + 1
+        self._deliver(pkt, sysid, msgid, signed, handle)
+
+    def _route(self, ep: _Endpoint, addr: Any, sysid: int, msgid: int, now_s: float) -> bool:
+        """Whether an authenticated packet of ``sysid`` from ``(ep, addr)`` is taken: pins an
+        unknown sysid by its HEARTBEAT, moves a route (see the module docstring), counts the
+        rest as foreign; a taken packet marks the route heard at ``now_s``."""
+        c = self.counters
+        route = self.routes.get(sysid)
+        if route is None:
+            if msgid != mav.MAVLINK_MSG_ID_HEARTBEAT:  # a system is pinned by its HEARTBEAT
+                c.foreign[sysid] = c.foreign.get(sysid, 0) + 1
+                return False
+            self._pin(sysid, ep, addr)
+        elif route[0] is not ep or route[1] != addr:
+            if msgid == mav.MAVLINK_MSG_ID_HEARTBEAT:
+                self.claims.setdefault(sysid, {})[_address(ep, addr)] = now_s
+            silent = now_s - self._heard_s[sysid] >= MOVE_AFTER_SILENT_S
+            unsigned_ok = msgid == mav.MAVLINK_MSG_ID_HEARTBEAT and (silent or not route[0].up)
+            if not (self.signing_key is not None or unsigned_ok):
+                c.foreign[sysid] = c.foreign.get(sysid, 0) + 1
+                return False
+            old = _address(*route)
+            self._pin(sysid, ep, addr)
+            c.address_moves[sysid] = c.address_moves.get(sysid, 0) + 1
+            if self.on_address_moved is not None:
+                self.on_address_moved(sysid, old, _address(ep, addr))
+        self._heard_s[sysid] = now_s
+        return True
+
+    def decode(self, pkt: bytearray, msgid: int, signed: bool) -> Any:
+        """The message of an authenticated v1/v2 frame (None: undecodable, counted as bad).
+
+        With :attr:`batching`, LOCAL_POSITION_NED is a :class:`LocalPositionNed` and the
+        telemetry of :data:`_STRUCT_DECODE` a :class:`StructMessage`; the rest (and everything
+        without batching) pymavlink's objects."""
+        c = self.counters
+        if pkt[0] == _MAGIC_V2 and self.batching:
+            if msgid == _LPN_ID:  # the loop's stream: a named tuple of the payload
+                end = len(pkt) - (_SIG_LEN if signed else 0) - 2
+                payload = bytes(pkt[10:end])
+                if len(payload) < _LPN.size:
+                    payload += _LPN_PAD[len(payload) :]
+                c.decoded += 1
+                return LocalPositionNed._make(_LPN.unpack(payload))
+            dec = _STRUCT_DECODE.get(msgid)
+            if dec is not None:
+                unpacker, names, mtype = dec
+                end = len(pkt) - (_SIG_LEN if signed else 0) - 2
+                payload = bytes(pkt[10:end])
+                if len(payload) < unpacker.size:
+                    payload += bytes(unpacker.size - len(payload))
+                c.decoded += 1
+                return StructMessage(mtype, dict(zip(names, unpacker.unpack(payload), strict=True)))
+        try:
+            msg = self._parser.decode(pkt)
+        except mav.MAVError:
+            c.bad_crc += 1  # authenticated but undecodable (cannot happen for a good CRC)
+            return None
+        c.decoded += 1
+        return msg
+
+    def _deliver(
+        self, pkt: bytearray, sysid: int, msgid: int, signed: bool,
+        handle: Callable[[int, Any, bytearray], None],
+    ) -> None:  # fmt: skip
+        if self.decode_ids is not None and msgid not in self.decode_ids:
+            handle(sysid, None, pkt)
+            return
+        msg = self.decode(pkt, msgid, signed)
+        if msg is not None:
             handle(sysid, msg, pkt)
+
+    # --- the vector path ----------------------------------------------------------------------
+    def receive_many(
+        self, eps: Sequence[_Endpoint], handle: Callable[[int, Any, bytearray], None],
+        now_s: float,
+    ) -> int:  # fmt: skip
+        """Read the readable endpoints ``eps`` of this network dry; what :meth:`receive` does
+        for each, with the UDP ones read many datagrams per call and checked as arrays (see
+        :class:`RxBatch`). Returns the number of frames read.
+
+        The vector path runs for unsigned networks with :attr:`vector` and :attr:`batching`;
+        signing, TCP and datagrams that are not one whole MAVLink 2 frame take the per-packet
+        path, in order. Up to four buffers of 1024 datagrams are read per call (the rest waits for
+        the next poll, so a backlog cannot hold a tick up for long)."""
+        before = self.counters.packets
+        fast = self.vector and self.batching and self.signing_key is None
+        udp = []
+        for ep in eps:
+            if fast and ep.spec.kind == "udp" and ep.sock is not None and ep.up:
+                udp.append(ep)
+            else:
+                self.receive(ep, handle, now_s)
+        if not udp:
+            return self.counters.packets - before
+        if self._rx is None:
+            self._rx = mb.RecvBuffer(1024)
+        rx = self._rx
+        ep_of = np.zeros(rx.rows, dtype=np.int64)
+        pending = udp
+        for _ in range(4):
+            n = 0
+            more: list[_Endpoint] = []  # endpoints that may hold more than this buffer took
+            for i, ep in enumerate(pending):
+                if n >= rx.rows:
+                    more.extend(pending[i:])
+                    break
+                if ep.sock is None:
+                    continue
+                got = rx.fill(ep.sock, n)
+                ep_of[n : n + got] = ep.index
+                n += got
+                if n >= rx.rows:
+                    more.append(ep)
+            if n == 0:
+                break
+            self._rows(rx, n, ep_of, handle, now_s)
+            if not more:
+                break
+            pending = more
+        return self.counters.packets - before
+
+    def _rows(
+        self, rx: mb.RecvBuffer, n: int, ep_of: np.ndarray,
+        handle: Callable[[int, Any, bytearray], None], now_s: float,
+    ) -> None:  # fmt: skip
+        """Rows ``0..n`` of ``rx``: runs of single MAVLink 2 frames as arrays, any other datagram
+        split and taken packet by packet, in the order read."""
+        data = rx.data
+        length = rx.length[:n]
+        head = data[:n, :3]
+        signed = (head[:, 2] & _SIGNED) != 0
+        single = (
+            (length >= 12) & (head[:, 0] == _MAGIC_V2) & ~rx.truncated[:n]
+            & (length == 12 + head[:, 1].astype(np.int64) + np.where(signed, _SIG_LEN, 0))
+        )  # fmt: skip
+        wall = time.time()
+        odd = np.flatnonzero(~single)
+        if len(odd) > 8:  # many odd datagrams (a flood of garbage?): all the per-packet way
+            for k in range(n):
+                self._odd_row(rx, k, ep_of, handle, now_s, wall)
+            return
+        start = 0
+        for k in [*odd.tolist(), n]:
+            if k > start:
+                self._frames(rx, np.arange(start, k), ep_of, handle, now_s, wall)
+            if k < n:
+                self._odd_row(rx, k, ep_of, handle, now_s, wall)
+            start = k + 1
+
+    def _odd_row(
+        self, rx: mb.RecvBuffer, k: int, ep_of: np.ndarray,
+        handle: Callable[[int, Any, bytearray], None], now_s: float, wall: float,
+    ) -> None:  # fmt: skip
+        ep = self.endpoints[int(ep_of[k])]
+        addr = mb.key_addr(int(rx.addr_key[k]))
+        if rx.truncated[k]:
+            self.counters.truncated += 1
+        pkts, _ = split_packets(rx.row_bytes(k))
+        for pkt in pkts:
+            self._receive_packet(ep, pkt, addr, handle, now_s, wall)
+
+    def _frames(
+        self, rx: mb.RecvBuffer, rows: np.ndarray, ep_of: np.ndarray,
+        handle: Callable[[int, Any, bytearray], None], now_s: float, wall: float,
+    ) -> None:  # fmt: skip
+        """Rows that each hold one whole unsigned-network MAVLink 2 frame: what
+        :meth:`_receive_packet` does, as arrays."""
+        c = self.counters
+        data = rx.data
+        m = len(rows)
+        c.packets += m
+        length = rx.length[rows]
+        if self.tlog is not None:
+            for k, ln in zip(rows.tolist(), length.tolist(), strict=True):
+                self.tlog.write(data[k, :ln].tobytes(), wall)
+        hdr = data[rows, :10].astype(np.int64)
+        signed = (hdr[:, 2] & _SIGNED) != 0
+        msgid = hdr[:, 7] | (hdr[:, 8] << 8) | (hdr[:, 9] << 16)
+        extra = mb.CRC_EXTRA[np.minimum(msgid, 0xFFFF)].astype(np.int64)
+        extra[msgid > 0xFFFF] = -1
+        end = length - 2 - np.where(signed, _SIG_LEN, 0)
+        known = extra >= 0
+        kr = np.flatnonzero(known)
+        crc = mb.crc_rows(data, rows[kr], end[kr], extra[kr])
+        rk = rows[kr]
+        ek = end[kr]
+        wire = data[rk, ek].astype(np.uint16) | (data[rk, ek + 1].astype(np.uint16) << 8)
+        good = kr[crc == wire]
+        c.bad_crc += m - len(good)
+        c.authenticated += len(good)
+        sysid = hdr[good, 5]
+        keep = (sysid != 0) & (sysid != GCS_SYSID)
+        good, sysid = good[keep], sysid[keep]
+        if len(good) == 0:
+            return
+        r = rows[good]
+        pinned = (self._route_ep[sysid] == ep_of[r]) & (self._route_key[sysid] == rx.addr_key[r])
+        if not pinned.all():
+            slow = np.isin(sysid, np.unique(sysid[~pinned]))
+        else:
+            slow = np.zeros(len(good), dtype=bool)
+        fg = good[~slow]
+        if len(fg):
+            fs = sysid[~slow]
+            self._heard_s[fs] = now_s
+            sg = signed[fg]
+            if sg.any():
+                for s in fs[sg].tolist():
+                    c.signed_without_key[s] = c.signed_without_key.get(s, 0) + 1
+            b = RxBatch(self, data, rows[fg], fs, hdr[fg, 6], msgid[fg], hdr[fg, 4], sg,
+                        hdr[fg, 1])  # fmt: skip
+            taken = (
+                self.batch_handler(b, now_s) if self.batch_handler is not None
+                else np.zeros(len(fg), dtype=bool)
+            )  # fmt: skip
+            for j in np.flatnonzero(~taken).tolist():
+                k = int(b.rows[j])
+                self._deliver(rx.row_bytes(k), int(b.sysid[j]), int(b.msgid[j]), bool(b.signed[j]),
+                              handle)  # fmt: skip
+        for j in np.flatnonzero(slow).tolist():
+            g = int(good[j])
+            k = int(rows[g])
+            sid, mid, sgn = int(sysid[j]), int(msgid[g]), bool(signed[g])
+            ep = self.endpoints[int(ep_of[k])]
+            if not self._route(ep, mb.key_addr(int(rx.addr_key[k])), sid, mid, now_s):
+                continue
+            if sgn:
+                c.signed_without_key[sid] = c.signed_without_key.get(sid, 0) + 1
+            self._deliver(rx.row_bytes(k), sid, mid, sgn, handle)
 
     def address_of(self, sysid: int) -> str | None:
         """The pinned address of ``sysid`` in words, or None."""
@@ -859,7 +1173,7 @@ class Network:
             return 0
         if len(keep) < len(routes):
             records = records[keep]
-        if packer.signing.sign_outgoing or _mcrf4xx is None or not self.batching:
+        if packer.signing.sign_outgoing or not self.batching:
             names = cls.ordered_fieldnames
             frames = []
             for rec in records.tolist():
@@ -867,8 +1181,12 @@ class Network:
                 packer.seq = (packer.seq + 1) & 0xFF
         else:
             seq = (packer.seq + np.arange(len(keep))) & 0xFF
-            frames = frame_many(cls, records, seq, packer.srcSystem, packer.srcComponent)
+            full, lengths = frame_array(cls, records, seq, packer.srcSystem, packer.srcComponent)
             packer.seq = (packer.seq + len(keep)) & 0xFF
+            if self.vector:
+                self._send_array(full, lengths, [routes[k] for k in keep])  # type: ignore[misc]
+                return len(keep)
+            frames = [full[k, :ln].tobytes() for k, ln in enumerate(lengths.tolist())]
         tlog = self.tlog
         for k, data in zip(keep, frames, strict=True):
             ep, addr = routes[k]  # type: ignore[misc]  # kept: not None
@@ -877,6 +1195,35 @@ class Network:
                 tlog.write(data)
         self.counters.sent += len(frames)
         return len(frames)
+
+    def _send_array(
+        self, full: np.ndarray, lengths: np.ndarray, routes: list[tuple[_Endpoint, Any]]
+    ) -> None:
+        """Frames ``full[k, :lengths[k]]`` to ``routes[k]``: one ``sendmmsg`` per UDP endpoint
+        (:func:`showctl.link.batch.send_many`), TCP frames one by one."""
+        tlog = self.tlog
+        if tlog is not None:
+            for k, ln in enumerate(lengths.tolist()):
+                tlog.write(full[k, :ln].tobytes())
+        self.counters.sent += len(routes)
+        by_ep: dict[int, list[int]] = {}
+        for k, (ep, _addr) in enumerate(routes):
+            by_ep.setdefault(id(ep), []).append(k)
+        stride = full.shape[1]
+        blob = np.ascontiguousarray(full).reshape(-1)
+        for ks in by_ep.values():
+            ep = routes[ks[0]][0]
+            if ep.spec.kind != "udp" or len(ks) == 1:
+                for k in ks:
+                    ep.send(full[k, : int(lengths[k])].tobytes(), routes[k][1])
+                continue
+            if ep.sock is None or not ep.up:
+                continue
+            idx = np.asarray(ks, dtype=np.int64)
+            addrs = [routes[k][1] for k in ks]
+            one = addrs[0]
+            mb.send_many(ep.sock, blob, idx * stride, lengths[idx],
+                         one if all(a == one for a in addrs) else addrs)  # fmt: skip
 
     def flush(self) -> None:
         """Flush the tlog to the OS (on a signal, before anything else)."""

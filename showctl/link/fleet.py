@@ -46,6 +46,7 @@ from showctl.link import messages as msgs
 from showctl.link.autopilots import Autopilot, autopilot_for
 from showctl.link.connection import (
     Network,
+    RxBatch,
     packet_header,
     parse_signing_key,
     parse_tcp_spec,
@@ -75,6 +76,20 @@ DECODE_IDS: set[int] = {
 """Messages the fleet decodes; others are counted and logged only."""
 
 _OFFSET_PAIR_S = 0.3
+
+_LPN_DTYPE = payload_dtype(mav.MAVLink_local_position_ned_message)
+_ID_TABLES: dict[frozenset[int], np.ndarray] = {}
+
+
+def _id_table(ids: set[int]) -> np.ndarray:
+    """``(65536,)`` bool: message id in ``ids`` (cached per set)."""
+    key = frozenset(ids)
+    arr = _ID_TABLES.get(key)
+    if arr is None:
+        arr = np.zeros(1 << 16, dtype=bool)
+        arr[[i for i in key if 0 <= i < (1 << 16)]] = True
+        _ID_TABLES[key] = arr
+    return arr
 
 
 @dataclass
@@ -189,6 +204,7 @@ class Fleet:
             if net.decode_ids is None:
                 net.decode_ids = DECODE_IDS
             net.register(self._sel)
+            net.batch_handler = self._handle_batch
             net.on_address_moved = lambda sid, old, new, net=net: self._moved(net, sid, old, new)
             net.on_link_closed = lambda ep, why, net=net: self._closed(net, ep, why)
             net.on_link_reopened = lambda ep, net=net: self._reopened(net, ep)
@@ -196,6 +212,10 @@ class Fleet:
         self.pos_ned_m = np.full((cap, 3), np.nan)
         self.vel_ned_m_s = np.zeros((cap, 3))
         self.pos_t_s = np.full(cap, -np.inf)
+        self._vindex = {net.index: np.full(256, -1, dtype=np.int64) for net in self.networks}
+        """network index -> sysid -> row of its vehicle (-1: none yet)."""
+        self._vlist: list[Vehicle] = []
+        """Vehicles by row."""
         self._last_hb_sent = -np.inf
         self.on_text: Callable[[Vehicle, StatusText], None] | None = None
         """Called for every STATUSTEXT (fly prints PreArm/Arm reasons)."""
@@ -222,14 +242,16 @@ class Fleet:
         except (OSError, ValueError):  # a socket closed under us: nothing to read this time
             events = []
         now = self.clock()  # after the wait: packets are stamped when they are read
+        ready: dict[int, list[Any]] = {}
         for key, mask in events:
             net, ep = key.data
             if mask & selectors.EVENT_WRITE:
                 ep.finish_connect(now)
                 continue
-            before = net.counters.packets
-            net.receive(ep, lambda s, m, raw, net=net: self._handle(net, s, m, raw, now), now)
-            n += net.counters.packets - before
+            ready.setdefault(net.index, []).append(ep)
+        for index, eps in ready.items():
+            net = self.networks[index]
+            n += net.receive_many(eps, self._handler(net, now), now)
         for net in self.networks:
             net.maintain(now)
         if now - self._last_hb_sent >= 1.0:
@@ -245,6 +267,12 @@ class Fleet:
                     sysids, type(hb), np.repeat(rec, len(sysids))
                 )
         return n
+
+    def _handler(self, net: Network, now: float) -> Callable[[int, Any, bytearray], None]:
+        def handle(sysid: int, msg: Any, raw: bytearray) -> None:
+            self._handle(net, sysid, msg, raw, now)
+
+        return handle
 
     def _note(self, note: LinkNote) -> None:
         self.link_notes.append(note)
@@ -289,6 +317,9 @@ class Fleet:
                 self._grow()
             v = Vehicle(key, idx, autopilot_for(mav.MAV_AUTOPILOT_INVALID, self.flavor))
             self.vehicles[key] = v
+            self._vlist.append(v)
+            if net in self._vindex and 0 <= sysid < 256:
+                self._vindex[net][sysid] = idx
         return v
 
     def _grow(self) -> None:
@@ -322,6 +353,87 @@ class Fleet:
         v.signed = v.signed or signed
         if compid != mav.MAV_COMP_ID_AUTOPILOT1 and msgid != mav.MAVLINK_MSG_ID_STATUSTEXT:
             return
+        self._apply(net, v, msgid, msg, now)
+
+    def _handle_batch(self, b: RxBatch, now: float) -> np.ndarray:
+        """What :meth:`_handle` does, for the frames of a vector read (see
+        :class:`~showctl.link.connection.RxBatch`): the frames of sysids that are vehicles
+        already are consumed (returned True); the rest go through :meth:`_handle` one by one.
+
+        Counts and sequence gaps per (vehicle, component) as :meth:`_handle` counts them, in
+        order; LOCAL_POSITION_NED as arrays (each vehicle's last one in the read); every other
+        decoded message through :meth:`_apply` in order. Within one read a vehicle's position is
+        applied before its other messages (one tick's difference to a GLOBAL_POSITION_INT's pairing
+        for the offsets, all stamped ``now`` as before)."""
+        net = b.net
+        vi = self._vindex[net.index][b.sysid]
+        taken: np.ndarray = np.asarray(vi >= 0)
+        k = np.flatnonzero(taken)
+        if len(k) == 0:
+            return taken
+        vk, comp, seq = vi[k], b.compid[k], b.seq[k]
+        g = vk * 256 + comp
+        order = np.argsort(g, kind="stable")
+        gs, ss = g[order], seq[order]
+        edge = gs[1:] != gs[:-1]
+        first = np.flatnonzero(np.r_[True, edge])
+        last = np.flatnonzero(np.r_[edge, True])
+        gap = np.zeros(len(gs), dtype=np.int64)
+        gap[1:] = (ss[1:] - ss[:-1] - 1) & 0xFF
+        gap[first] = 0
+        gap[gap >= 128] = 0  # larger jumps are reboots or reordering, not loss
+        lost = np.add.reduceat(gap, first)
+        vl = self._vlist
+        for gv, s0, s1, cnt, ls in zip(
+            gs[first].tolist(), ss[first].tolist(), ss[last].tolist(),
+            (last - first + 1).tolist(), lost.tolist(), strict=True,
+        ):  # fmt: skip
+            v = vl[gv >> 8]
+            c = gv & 0xFF
+            v.received += cnt
+            prev = v.seq_last.get(c)
+            if prev is not None:
+                gp = (s0 - prev - 1) & 0xFF
+                if gp < 128:
+                    ls += gp
+            if ls:
+                v.lost += ls
+            v.seq_last[c] = s1
+        msgid = b.msgid[k]
+        ids = net.decode_ids
+        dec = np.ones(len(k), dtype=bool) if ids is None else _id_table(ids)[msgid]
+        if not dec.any():
+            return taken
+        sg = b.signed[k] & dec
+        if sg.any():
+            for j in np.flatnonzero(sg).tolist():
+                vl[int(vk[j])].signed = True
+        auto = comp == mav.MAV_COMP_ID_AUTOPILOT1
+        lpn = dec & auto & (msgid == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+        if lpn.any():
+            j = np.flatnonzero(lpn)
+            last = np.full(len(self._vlist), -1, dtype=np.int64)
+            np.maximum.at(last, vk[j], j)
+            sel = last[last >= 0]  # each vehicle's last position in the read
+            rec = b.payloads(k[sel], _LPN_DTYPE.itemsize).view(_LPN_DTYPE).reshape(-1)
+            idx = vk[sel]
+            self.pos_ned_m[idx] = np.stack([rec["x"], rec["y"], rec["z"]], axis=1)
+            self.vel_ned_m_s[idx] = np.stack([rec["vx"], rec["vy"], rec["vz"]], axis=1)
+            self.pos_t_s[idx] = now
+            net.counters.decoded += len(j)
+        rest = dec & ~lpn & (auto | (msgid == mav.MAVLINK_MSG_ID_STATUSTEXT))
+        net.counters.decoded += int((dec & ~lpn & ~rest).sum())  # decoded, then not for us
+        jr = np.flatnonzero(rest)
+        if len(jr) == 0:
+            return taken
+        for j, mid, msg in zip(jr.tolist(), msgid[jr].tolist(), b.messages(k[jr]), strict=True):
+            if msg is not None:
+                self._apply(net, vl[int(vk[j])], mid, msg, now)
+        return taken
+
+    def _apply(self, net: Network, v: Vehicle, msgid: int, msg: Any, now: float) -> None:
+        """A decoded message of vehicle ``v``'s autopilot (or its STATUSTEXT)."""
+        sysid = v.sysid
         if msgid == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             i = v.index
             self.pos_ned_m[i] = (msg.x, msg.y, msg.z)
