@@ -14,7 +14,12 @@ show's ``safety.link_loss`` names what every vehicle then does by itself:
   (PX4 ``RTL_LAND_DELAY``, ArduCopter ``RTL_LOIT_TIME``) is the spread of the arrivals plus a
   margin, so no vehicle descends through a layer another still flies in, and the descents end on
   the takeoff spots, which are as far apart as the show's ground grid. Safe for stacked drones
-  (a sphere, a vertical picture), which ``land`` is not.
+  (a sphere, a vertical picture), which ``land`` is not. Where one set of heights cannot keep
+  the show's distance (stacked drones change their vertical order between formations), one set
+  per *window* (a window from each formation's arrival, :class:`RtlPlan`), switched in flight by
+  :class:`RtlSwitch` (PARAM_SET of the return height at each window's start; both firmwares read
+  it when they enter RTL); the forecast holds each vehicle at its old or its new height while a
+  switch may run (:data:`SWITCH_S`).
 * ``land``: stop following the stale setpoint after ``timeout_s`` and land where it is, straight
   down. Each drone stays in its own column: for a planar show this is the shortest way down, but
   stacked drones come down in one column onto each other.
@@ -663,8 +668,8 @@ def design_rtl(
             sw = np.nonzero(t_loss[cols] <= lo_t + switch_s + 1e-9)[0]
             at = np.searchsorted(p_cols, cols[sw])
             fixed = (sw, p_paths[:, at], p_arr[at])
-        alt, paths, arrivals = _place_layers(starts[cols], floor, grid, ground, home, fw, dt_s,
-                                             horizon, want, fixed, start_alt_m)
+        lay = _Layering(starts[cols], floor, grid, ground, home, fw, dt_s, horizon, want)
+        alt, paths, arrivals = _place_layers(lay, fixed, start_alt_m)
         finite = np.where(np.isfinite(arrivals), arrivals, horizon)
         spread = max(spread, float(np.max(finite.max(axis=1) - finite.min(axis=1))))
         if fixed is not None:
@@ -679,16 +684,43 @@ def design_rtl(
     return RtlPlan(windows[0].altitudes_m, float(wait), tuple(windows), float(switch_s))
 
 
+@dataclass(frozen=True)
+class _Layering:
+    """What :func:`design_rtl`'s placement of one window works over: the losses ``starts``
+    ``(K, N, 3)`` (at rest), each drone's lowest height ``floor`` ``(N,)``, the height grid, the
+    ground heights and homes, the firmware, the step and horizon of the simulated returns (s),
+    and the distance to keep ``want`` (m)."""
+
+    starts: FloatArray
+    floor: FloatArray
+    grid: FloatArray
+    ground: FloatArray
+    home: FloatArray
+    fw: FirmwareModel
+    dt_s: float
+    horizon: float
+    want: float
+
+    def candidates(self, i: int, only: FloatArray | None = None
+                   ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Drone ``i``'s heights to try (its grid from its floor; ``only``: these), their
+        returns ``(S, K, C, 3)`` (hovering over home to the horizon) and arrivals ``(K, C)``."""
+        cand = self.grid[self.grid >= self.floor[i] - 1e-9]
+        if not len(cand):  # no room under the ceiling: a lower one (it returns where it is)
+            cand = self.grid
+        if only is not None:
+            cand = np.asarray(only, dtype=float)
+        k_n, c_n = self.starts.shape[0], len(cand)
+        p0 = np.repeat(self.starts[:, i][:, None], c_n, axis=1).reshape(-1, 3)
+        hz = np.repeat(self.ground[i] + cand[None], k_n, axis=0).reshape(-1)
+        q, arr = _rtl_paths(p0, np.repeat(self.home[i][None], len(p0), axis=0),
+                            np.full(len(p0), self.ground[i]), hz, self.fw, self.dt_s,
+                            land_delay_s=None, until_s=self.horizon)
+        return cand, q.reshape(len(q), k_n, c_n, 3), arr.reshape(k_n, c_n)
+
+
 def _place_layers(
-    starts: FloatArray,
-    floor: FloatArray,
-    grid: FloatArray,
-    ground: FloatArray,
-    home: FloatArray,
-    fw: FirmwareModel,
-    dt_s: float,
-    horizon: float,
-    want: float,
+    lay: _Layering,
     fixed: tuple[npt.NDArray[np.int64], FloatArray, FloatArray] | None = None,
     start_alt_m: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -697,8 +729,9 @@ def _place_layers(
     returns (S, Kf, N, 3), arrivals)`` of every drone under its other height for the losses
     ``columns`` of ``starts``, which a drone's new height must keep ``want`` from too (its own
     excepted). ``start_alt_m``: each drone at this height (no search) before the repair."""
-    k_n, n = starts.shape[0], starts.shape[1]
-    order = np.argsort(floor, kind="stable")
+    k_n, n = lay.starts.shape[0], lay.starts.shape[1]
+    want = lay.want
+    order = np.argsort(lay.floor, kind="stable")
     alt = np.zeros(n)
     # others to keep away from: (owner, returns, columns or None, bounding box)
     placed: list[tuple[int, FloatArray, npt.NDArray[np.int64] | None,
@@ -711,18 +744,8 @@ def _place_layers(
     paths = np.zeros((0, k_n, n, 3))
     arrivals = np.zeros((k_n, n))
     for i in order.tolist():
-        cand = grid[grid >= floor[i] - 1e-9]
-        if not len(cand):  # no room under the ceiling: a lower one (it returns where it is)
-            cand = grid
-        if start_alt_m is not None:
-            cand = np.asarray(start_alt_m[i:i + 1], dtype=float)
+        cand, q, arr = lay.candidates(i, None if start_alt_m is None else start_alt_m[i:i + 1])
         c_n = len(cand)
-        p0 = np.repeat(starts[:, i][:, None], c_n, axis=1).reshape(-1, 3)
-        hz = np.repeat(ground[i] + cand[None], k_n, axis=0).reshape(-1)
-        q, arr = _rtl_paths(p0, np.repeat(home[i][None], len(p0), axis=0),
-                            np.full(len(p0), ground[i]), hz, fw, dt_s, land_delay_s=None,
-                            until_s=horizon)
-        q = q.reshape(len(q), k_n, c_n, 3)
         if not len(paths):
             paths = np.zeros((len(q), k_n, n, 3))
         lo, hi = q.min(axis=(0, 1, 2)), q.max(axis=(0, 1, 2))
@@ -744,10 +767,9 @@ def _place_layers(
         paths[:, :, i] = q[:, :, c, :]
         mine_q = paths[:, :, i]
         placed.append((i, mine_q, None, (mine_q.min(axis=(0, 1)), mine_q.max(axis=(0, 1)))))
-        arrivals[:, i] = arr.reshape(k_n, c_n)[:, c]
+        arrivals[:, i] = arr[:, c]
     if n <= REPAIR_MAX_DRONES:
-        _repair_layers(alt, paths, arrivals, placed, starts, floor, grid, ground, home, fw, dt_s,
-                       horizon, want)
+        _repair_layers(lay, alt, paths, arrivals, placed)
     return alt, paths, arrivals
 
 
@@ -758,40 +780,21 @@ REPAIR_ROUNDS = 60
 
 
 def _repair_layers(
+    lay: _Layering,
     alt: FloatArray,
     paths: FloatArray,
     arrivals: FloatArray,
     placed: list[tuple[int, FloatArray, npt.NDArray[np.int64] | None,
                        tuple[FloatArray, FloatArray]]],
-    starts: FloatArray,
-    floor: FloatArray,
-    grid: FloatArray,
-    ground: FloatArray,
-    home: FloatArray,
-    fw: FirmwareModel,
-    dt_s: float,
-    horizon: float,
-    want: float,
 ) -> None:
     """Where the greedy left a pair closer than ``want``, re-place one drone of the closest pair
     at a time (in place): the height of its grid that keeps it farthest from every other
     return (all of them now placed; the lowest of those keeping ``want``), kept only when its
     own closest pass grows, so the closest pass of the window never shrinks. Stops when
     neither drone of the closest pair improves, or after :data:`REPAIR_ROUNDS`."""
-    k_n, n = starts.shape[0], starts.shape[1]
+    n = lay.starts.shape[1]
+    want = lay.want
     fixed = [(o, q, cols) for o, q, cols, _ in placed if cols is not None]
-
-    def candidates(i: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-        cand = grid[grid >= floor[i] - 1e-9]
-        if not len(cand):
-            cand = grid
-        c_n = len(cand)
-        p0 = np.repeat(starts[:, i][:, None], c_n, axis=1).reshape(-1, 3)
-        hz = np.repeat(ground[i] + cand[None], k_n, axis=0).reshape(-1)
-        q, arr = _rtl_paths(p0, np.repeat(home[i][None], len(p0), axis=0),
-                            np.full(len(p0), ground[i]), hz, fw, dt_s, land_delay_s=None,
-                            until_s=horizon)
-        return cand, q.reshape(len(q), k_n, c_n, 3), arr.reshape(k_n, c_n)
 
     def boxes(q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Per loss (and candidate) the box a return stays in: ``(K, ..., 3)`` low, high."""
@@ -835,7 +838,7 @@ def _repair_layers(
             return
         moved = False
         for i in np.nonzero(own <= low + 1e-9)[0][:2].tolist():
-            cand, q, arr = candidates(i)
+            cand, q, arr = lay.candidates(i)
             per = closest(i, q)  # (C, N)
             worst = per.min(axis=1)
             ok = np.nonzero(worst >= want)[0]
