@@ -119,3 +119,32 @@ def test_handmade_skyc_imports(tmp_path: Path) -> None:
         np.testing.assert_array_equal(show.lights.rgb(tk)[1], [rgb] * 3)
     np.testing.assert_array_equal(show.lights.rgb(6.0)[1], [0, 100, 0])
     np.testing.assert_array_equal(show.lights.rgb(11.0)[1], [0, 200, 0])
+
+
+def test_handmade_loop_blink_comes_back_as_a_blink(tmp_path: Path) -> None:
+    """Both drones blink through a bytecode loop (LOOP_BEGIN 4 { SET_COLOR 10 frames, SET_BLACK
+    15 frames } LOOP_END), each in its own colour, then white: one blink key (0.5 s, lit 0.2 s,
+    a colour per drone), ended by the white key at 2 s."""
+    import copy
+
+    import yaml
+
+    def prog(r: int, g: int, b: int) -> str:
+        code = bytes([0x0C, 4, 0x04, r, g, b, 10, 0x06, 15, 0x0D, 0x07, 50, 0x00])
+        return base64.b64encode(code).decode()
+
+    doc = copy.deepcopy(SHOW_JSON)
+    for d, rgb in zip(doc["swarm"]["drones"], [(255, 0, 0), (0, 0, 255)], strict=True):
+        d["settings"]["lights"] = {"version": 1, "data": prog(*rgb)}
+    src = tmp_path / "loop.skyc"
+    with zipfile.ZipFile(src, "w") as z:
+        z.writestr("show.json", json.dumps(doc))
+        z.writestr("drones/B/trajectory.json", json.dumps(TRAJ_B))
+    out = tmp_path / "loop.yaml"
+    code, so, se = cli("import", str(src), "--out", str(out))
+    assert code == 0, se
+    assert "(1 blinking)" in so
+    keys = yaml.safe_load(out.read_text(encoding="utf-8"))["lights"]
+    assert keys[0] == {"t": 0.0, "rgb": [[255, 0, 0], [0, 0, 255]],
+                       "blink": {"period_s": 0.5, "on_s": 0.2}}
+    assert keys[1] == {"t": 2.0, "rgb": [255, 255, 255]}
