@@ -26,6 +26,9 @@ different list. :func:`keys_with_blinks` finds the blinks instead:
    and between them, and within one byte at every boundary (a fade's ends are bytes). A run that
    does not pass stays plain step keys.
 
+A chain of short fades that one fade plays (what the export writes for a fade it had to pin) is
+written back as that fade (:func:`merge_fades`), checked the same way.
+
 Blinks whose edges the export had to move to the 20 ms frame grid by different amounts (a period
 off the grid whose edges meet the 0.25 s samples differently from one period to the next) are
 not periodic in the file and stay step keys, as do blinks of fewer than three periods.
@@ -410,7 +413,7 @@ def keys_with_blinks(pieces: list[LightPieces], duration_s: float,
     runs = find_blinks(pieces, duration_s, frame_s)
     half = 0.5 * frame_s if frame_s else 0.0
     if not runs:
-        return base, 0
+        return merge_fades(base, pieces, duration_s, frame_s)[0], 0
     tl = _Timeline(pieces)
     while runs:
         keys = _merge(base, runs, written=False)
@@ -429,6 +432,79 @@ def keys_with_blinks(pieces: list[LightPieces], duration_s: float,
             if len(_agrees(lights, tl, r.t0_s, hi, r.tolerance(_hold(tl, r.t0_s, hi, half)))):
                 drop.add(i)
         if not drop:
-            return _merge(base, runs, written=True), len(runs)
+            return merge_fades(_merge(base, runs, written=True), pieces, duration_s,
+                               frame_s)[0], len(runs)
         runs = [r for i, r in enumerate(runs) if i not in drop]
-    return base, 0
+    return merge_fades(base, pieces, duration_s, frame_s)[0], 0
+
+
+def _chains(keys: list[LightKey], gap_s: float) -> list[tuple[int, int]]:
+    """``(a, b)`` index ranges of at least two consecutive fade keys, each fading from the key
+    before it or at most ``gap_s`` after it (the export's pinned fades: a byte held for a frame
+    at every 0.25 s sample, linear fades between), none blinking; the fade key before ``a``
+    (fading from further back) starts the chain too (:func:`merge_fades`)."""
+    out = []
+    a = None
+    for k in range(1, len(keys)):
+        kk, prev = keys[k], keys[k - 1]
+        ok = kk.fade_s > 0 and kk.blink_period_s == 0 and prev.blink_period_s == 0 \
+            and kk.t_s - kk.fade_s - prev.t_s <= gap_s + 1e-9
+        if ok and a is None:
+            a = k
+        elif not ok and a is not None:
+            if k - a >= 2:
+                out.append((a, k - 1))
+            a = None
+    if a is not None and len(keys) - a >= 2:
+        out.append((a, len(keys) - 1))
+    return out
+
+
+def merge_fades(keys: list[LightKey], pieces: list[LightPieces], duration_s: float,
+                frame_s: float | None = None) -> tuple[list[LightKey], int]:
+    """``keys`` with each chain of fade keys that one fade plays (:func:`_chains`: what the
+    export writes for a fade it had to pin) written as that one fade: from where the chain
+    starts to where it ends (a half frame either side tried on ``.skyc``, and fade lengths round
+    first), kept only where it agrees with the programs as a blink's colours must (same bytes at
+    every 0.25 s sample, within a byte plus a frame's change between); ``(keys, merged)``."""
+    if frame_s is None or len(keys) < 3:
+        return keys, 0
+    tl = _Timeline(pieces)
+    half = 0.5 * frame_s
+    merged = 0
+    for a0, b in reversed(_chains(keys, frame_s)):
+        firsts = [a0 - 1, a0] if a0 >= 2 and keys[a0 - 1].blink_period_s == 0 else [a0]
+        c1 = np.asarray(keys[b].rgb, dtype=float)
+        hi = keys[b + 1].t_s if b + 1 < len(keys) else duration_s + 1e-6
+        done = False
+        for a in firsts:  # the key before the chain may start it (a fade, or a pinned step)
+            start = keys[a].t_s - keys[a].fade_s if keys[a].fade_s > 0 or a == a0 \
+                else keys[a].t_s
+            lo = keys[a - 1].t_s
+            before = np.asarray(keys[a - 1].rgb, dtype=float)
+            for e in _shifted(keys[b].t_s, half):
+                if not lo < e < hi + 1e-9 or e > duration_s + 1e-9:
+                    continue
+                rounds = [e - round(round((e - start) / g) * g, _R) for g in SNAP_GRIDS_S]
+                cands = [*(r for r in rounds if abs(r - start) < 1.5 * frame_s),
+                         *_shifted(start, half)]
+                for s in dict.fromkeys(round(c, _R) for c in cands):
+                    if not lo - 1e-9 <= s < e:
+                        continue
+                    cand = [*keys[:a], LightKey(round(e, _R), c1, round(e - s, _R)),
+                            *keys[b + 1:]]
+                    if not _valid(cand):
+                        continue
+                    span = float(np.max(np.abs(c1 - before)))
+                    tol = 1.0 + frame_s * span / max(e - s, 1e-9)
+                    # the chain and a little after it (a merged chain after it has its own)
+                    if len(_agrees(lights_from_keys(cand), tl, lo,
+                                   min(hi, e + 2 * SAMPLE_S, duration_s + 1e-6), tol)) == 0:
+                        keys, done = cand, True
+                        break
+                if done:
+                    break
+            if done:
+                merged += 1
+                break
+    return keys, merged

@@ -195,6 +195,11 @@ def test_shipped_show_with_planned_times_blinks_and_content_colours(tmp_path: Pa
     assert (b.lights.times_s[k], b.lights.blink_period_s[k], b.lights.blink_on_s[k]) == \
         (58.02, 0.5, 0.25)
     assert (b.lights.times_s[k + 1], b.lights.fade_s[k + 1]) == (123.07, 3.0)
+    # and the pinned fades (off the 20 ms grid) back as the show's own fades: the keys of the
+    # show as planned (showctl plan), times, fades and blinks
+    np.testing.assert_array_equal(b.lights.times_s, a.lights.times_s)
+    np.testing.assert_array_equal(b.lights.fade_s, a.lights.fade_s)
+    np.testing.assert_array_equal(b.lights.blink_period_s, a.lights.blink_period_s)
 
 
 def test_csv_keeps_every_blink_edge_both_ways(tmp_path: Path):
