@@ -170,6 +170,7 @@ def run_one(
         cpu0 = time.process_time()
         flight = Flight(show, fleet, cfg)
         prof = None
+        breakdown: dict[str, Any] = {}
         if profile:
             import cProfile
 
@@ -184,6 +185,7 @@ def run_one(
             if prof is not None:
                 prof.disable()
                 prof.dump_stats(f"{profile}.{n}")
+                breakdown = profile_breakdown(prof)
             fleet.close()
             flight_log.removeHandler(echo)
         rep: dict[str, Any] = {} if flight.report is None else flight.report.as_dict()
@@ -216,7 +218,50 @@ def run_one(
         "collisions": rep.get("collisions"),
         "final_formation_error_m": rep.get("final_formation_error_m"),
         "wall_s": wall,
+        "load_average_1min_at_end": round(os.getloadavg()[0], 2),
+        "profile_show_ticks": breakdown,
     }
+
+
+_AREAS = (
+    ("link receive (Fleet.poll)", "link/fleet.py", ("poll",)),
+    ("show-frame states (Fleet.show_states)", "link/fleet.py", ("show_states",)),
+    ("setpoints framed and sent", "link/connection.py", ("send_records",)),
+    ("commands sent one by one", "link/connection.py", ("send",)),
+    ("law, barrier, commanded state", "flight/show_loop.py",
+     ("full_state_setpoints", "show_setpoints")),
+    ("log row", "flight/sequence.py", ("_log",)),
+)  # fmt: skip
+"""Areas of fly's show tick: (name, file, functions whose cumulative time is the area's). The
+setpoints' framing and sending inside the 1 Hz GCS HEARTBEAT of ``poll`` counts in both."""
+
+
+def profile_breakdown(prof: Any, top: int = 12) -> dict[str, Any]:
+    """Where fly's show ticks went (cProfile): each area's share of ``Flight._show_tick``'s
+    cumulative time (:data:`_AREAS`; ``rest``: the phase machine, observations, geofence,
+    numpy glue) and the functions with the most own time."""
+    import pstats
+
+    st = pstats.Stats(prof)
+    stats = st.stats  # type: ignore[attr-defined]
+    total = sum(ct for (f, _l, name), (_c, _n, _t, ct, _) in stats.items()
+                if name == "_show_tick" and f.endswith("flight/sequence.py")) or 1.0  # fmt: skip
+    areas: dict[str, float] = {}
+    for area, file, names in _AREAS:
+        areas[area] = sum(ct for (f, _l, name), (_c, _n, _t, ct, _) in stats.items()
+                          if name in names and f.endswith(file))  # fmt: skip
+    areas["rest"] = max(total - sum(areas.values()), 0.0)
+    rows = [(f"{f.split('showctl/')[-1].split('site-packages/')[-1]}:{line}({name})", tt, ct)
+            for (f, line, name), (_c, _n, tt, ct, _) in stats.items()]  # fmt: skip
+    rows.sort(key=lambda r: -r[1])
+    return {
+        "show_tick_total_s": round(total, 3),
+        "share_by_area": {a: round(t / total, 3) for a, t in areas.items()},
+        "top_own_time": [
+            {"where": w, "own_s": round(tt, 3), "cumulative_s": round(ct, 3),
+             "share": round(tt / total, 3)} for w, tt, ct in rows[:top]
+        ],
+    }  # fmt: skip
 
 
 class _ShowCpu:
@@ -381,7 +426,7 @@ def main() -> None:
     )  # fmt: skip
     ap.add_argument(
         "--baseline", action="store_true",
-        help="also fly each size with the fleet's per-object path (Network.batching off)",
+        help="also fly each size on the per-packet path (Network.vector off: the previous path)",
     )  # fmt: skip
     ap.add_argument("--path", default="vector", choices=PATHS, help="the link path to fly")
     ap.add_argument(
@@ -414,7 +459,7 @@ def main() -> None:
                 fly_core=fly_core,
                 emu_core=emu_core,
                 verbose=args.verbose,
-                profile=args.profile if batching else None,
+                profile=args.profile,
                 streams=args.streams,
                 path=path,
             )
@@ -439,8 +484,26 @@ def main() -> None:
         if r.get("loop_work_p99_ms") is not None
         and r["loop_work_p99_ms"] < args.p99_limit_ms - 1e3 / args.rate + 50.0
     ]
+    def summary(r: dict[str, Any] | None) -> dict[str, Any] | None:
+        if r is None:
+            return None
+        keys = ("vehicles", "outcome", "loop_period_p50_ms", "loop_period_p99_ms",
+                "show_tick_cpu_p50_ms", "show_tick_cpu_p99_ms", "fly_cpu_fraction_during_show",
+                "messages_lost", "load_average_1min_at_end")  # fmt: skip
+        out = {k: r.get(k) for k in keys}
+        if r.get("profile_show_ticks"):
+            out["share_by_area"] = r["profile_show_ticks"]["share_by_area"]
+        return out
+
+    largest = max(results, key=lambda r: r["vehicles"], default=None)
+    base = [b for b in baseline_results if largest and b["vehicles"] == largest["vehicles"]]
     out = {
         "benchmark": "fly",
+        "figures": {
+            "vector_path": summary(largest),
+            "baseline_packet_path_same_run": summary(base[0] if base else None),
+            "link_layer_stepped": link_runs,
+        },
         "backend": "pymavlink",
         "flavor": args.flavor,
         "rate_hz": args.rate,
@@ -454,7 +517,7 @@ def main() -> None:
         "mavsdk_max_vehicles_p99_under_60ms": _best(mv_results, args.p99_limit_ms),
         "streams": args.streams,
         "load_average_1min": round(os.getloadavg()[0], 2),
-        "baseline_per_object_max_vehicles_p99_under_60ms": _best(
+        "baseline_packet_path_max_vehicles_p99_under_60ms": _best(
             baseline_results, args.p99_limit_ms
         ),
         "baseline_previous_maximum": {"vehicles_p99_under_60ms": 150, "source": "session 2"},

@@ -93,7 +93,7 @@ def crc_rows(buf: U8, rows: I64, end: I64, extra: npt.NDArray[np.int64]) -> npt.
     crc: np.ndarray = np.full(m, 0xFFFF, dtype=np.uint16)
     if m == 0:
         return crc
-    fn = _compiled()
+    fn = _compiled() if m >= COMPILED_FROM else None
     if fn is not None:
         fn(buf, rows.astype(np.int64), end.astype(np.int64), extra.astype(np.int64), CRC_TABLE,
            crc)  # fmt: skip
@@ -122,6 +122,9 @@ def crc_rows(buf: U8, rows: I64, end: I64, extra: npt.NDArray[np.int64]) -> npt.
 
 
 _CRC_KERNEL: list[Any] = []
+COMPILED_FROM = 64
+"""Frames from which :func:`crc_rows` runs compiled: a handful of vehicles never pays numba's
+first compilation (about a second, then cached on disk), a fleet's reads do."""
 _HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
 

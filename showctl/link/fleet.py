@@ -216,6 +216,8 @@ class Fleet:
         """network index -> sysid -> row of its vehicle (-1: none yet)."""
         self._vlist: list[Vehicle] = []
         """Vehicles by row."""
+        self._offsets_version = 0
+        self._rows_cache: tuple[Any, ...] | None = None
         self._last_hb_sent = -np.inf
         self.on_text: Callable[[Vehicle, StatusText], None] | None = None
         """Called for every STATUSTEXT (fly prints PreArm/Arm reasons)."""
@@ -318,6 +320,7 @@ class Fleet:
             v = Vehicle(key, idx, autopilot_for(mav.MAV_AUTOPILOT_INVALID, self.flavor))
             self.vehicles[key] = v
             self._vlist.append(v)
+            self._offsets_version += 1
             if net in self._vindex and 0 <= sysid < 256:
                 self._vindex[net][sysid] = idx
         return v
@@ -681,19 +684,20 @@ class Fleet:
         for v, c in zip(todo, counts, strict=True):
             v.offset_show_m = np.median(diff[start : start + c], axis=0)
             start += c
+        self._offsets_version += 1
 
     def freeze_offsets(self, keys: Iterable[Key]) -> None:
         """Stop updating the offsets of ``keys`` (done at arming)."""
         for k in keys:
             self.vehicles[k].offset_frozen = True
+        self._offsets_version += 1
 
-    def show_states(
-        self, keys: Sequence[Key], heading_deg: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Show-frame ``(pos_m (N,3), vel_m_s (N,3), age_s (N,))`` of ``keys``, freshest values.
-
-        Rows without an offset or a position are NaN.
-        """
+    def _rows_and_offsets(self, keys: Sequence[Key]) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and show-frame offsets ``(N, 3)`` (NaN: none yet) of ``keys``, kept while the
+        same list of keys is asked again and no offset or vehicle changed (every tick)."""
+        c = self._rows_cache
+        if c is not None and c[0] is keys and c[1] == len(keys) and c[2] == self._offsets_version:
+            return c[3], c[4]
         idx = np.array([self.vehicles[k].index for k in keys], dtype=int)
         off = np.array(
             [
@@ -704,6 +708,17 @@ class Fleet:
             ],
             dtype=float,
         ).reshape(-1, 3)
+        self._rows_cache = (keys, len(keys), self._offsets_version, idx, off)
+        return idx, off
+
+    def show_states(
+        self, keys: Sequence[Key], heading_deg: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Show-frame ``(pos_m (N,3), vel_m_s (N,3), age_s (N,))`` of ``keys``, freshest values.
+
+        Rows without an offset or a position are NaN.
+        """
+        idx, off = self._rows_and_offsets(keys)
         pos = ned_to_show(self.pos_ned_m[idx], heading_deg) + off
         vel = ned_to_show(self.vel_ned_m_s[idx], heading_deg)
         return pos, vel, self.clock() - self.pos_t_s[idx]

@@ -38,8 +38,11 @@ def test_crc_rows_is_pymavlinks_crc_on_every_message_kind(kernel, monkeypatch):
         acc.accumulate(bytes([cls.crc_extra]))
         want.append(acc.crc)
     rows = rng.permutation(len(want))
+    assert len(rows) >= mb.COMPILED_FROM
     got = mb.crc_rows(frames, rows, end[rows], extra[rows])
     assert got.tolist() == [want[r] for r in rows.tolist()]
+    few = rows[: mb.COMPILED_FROM - 1]  # the numpy columns below the compiled path's size
+    assert mb.crc_rows(frames, few, end[few], extra[few]).tolist() == [want[r] for r in few]
     assert int(mb.CRC_EXTRA[mav.MAVLINK_MSG_ID_HEARTBEAT]) == 50 and mb.CRC_EXTRA[65535] == -1
 
 
