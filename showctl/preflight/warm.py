@@ -1,4 +1,8 @@
-"""Compile every numba kernel once and write the cache: ``python -m showctl.kernel.warm``.
+"""Compile every numba kernel once and write the cache: ``python -m showctl.preflight.warm``.
+
+(Here, in preflight, because preflight is what runs every kernel: ``simulate`` in its closed
+loop, the barrier filter, the static checks and the monitor; ``showctl.kernel`` itself imports
+none of them.)
 
 The kernels use ``cache=True``: the first process that needs one compiles it (about 35 s of
 CPU for all of them on this project's machine, see ``docs/performance.md``) and writes the
