@@ -1,7 +1,8 @@
 """``showctl fly`` SIGKILLed mid-show against the emulator: every vehicle carries out the show's
 link-loss policy by itself (showcase_25: the layered return, the default, onto its own takeoff
 spot; paper_triangle: land, where it is), lands and disarms; the ground truth's minimum distance
-after the kill is preflight's forecast for that moment (10 %) and above rho_min. One flight per
+after the kill is preflight's forecast for that moment (10 %; on PX4, whose return flies its
+walking estimate, within the range preflight states for it) and above rho_min. One flight per
 (show, firmware), shared by the assertions."""
 
 from __future__ import annotations
@@ -184,15 +185,23 @@ def test_showcase_sigkill_at_the_worst_moment_every_vehicle_returns(showcase: Ki
 @pytest.mark.timeout(600)
 def test_showcase_sigkill_true_minimum_is_the_forecast(showcase: Killed) -> None:
     if showcase.flavor == "px4":
-        # Not within 10 % on PX4 (issue 10 is open on it): over eight runs the true minimum
-        # spread 2.35-3.23 m against the forecast's 3.13 m, and a forecast from the true state at
-        # the kill said 2.89 m where the truth was 2.45 m. The likeliest cause is PX4 SIH's
-        # velocity-estimate walk (the flavour's drift, fitted from the trace: std 0.22 m/s),
-        # which the return flies on and the forecast does not model. What holds is the safety
-        # claim: the layers keep the pair above rho_min (landing in place forecasts 1.14 m).
+        # Not within 10 % on PX4: the return flies each vehicle's own estimate, and PX4's walks
+        # (the emulator's PX4 velocity estimate: 0.22 m/s std, tau 3 s, fitted from the recorded
+        # SIH flight, which errs by 0.25-0.28 m/s; the recorded position estimate errs by another
+        # 0.18-0.20 m the emulator does not model). With the walk switched off the emulator's
+        # truth is the forecast within 1.2 % (3.155-3.162 m against 3.126 m, three runs); with
+        # it 2.35-3.23 m over twelve runs, the closest pair (14, 15) about 2 s after the kill, at
+        # the formation's own closest pass. What preflight states for PX4 is the forecast less
+        # 3 sigma of the relative estimate error (showctl.preflight.live.ESTIMATE_ERROR, 1.28 m):
+        # the truth must lie in that range, and above rho_min (landing in place: 1.14 m).
+        from showctl.preflight.live import ESTIMATE_ERROR
+
         true_min = _min_distance(showcase.pos_m)
-        print(f"showcase_25 px4: true min {true_min:.3f} m, forecast "
-              f"{showcase.forecast.at(showcase.loss_s):.3f} m")
+        predicted = showcase.forecast.at(showcase.loss_s)
+        low = predicted - ESTIMATE_ERROR["px4"].spread_m()
+        print(f"showcase_25 px4: true min {true_min:.3f} m, forecast {predicted:.3f} m, "
+              f"stated range {low:.3f}-{1.1 * predicted:.3f} m")
+        assert low <= true_min <= 1.10 * predicted, (true_min, low, predicted)
         assert true_min > 1.5
         return
     true_min, _ = _check_forecast(showcase)
