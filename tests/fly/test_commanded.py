@@ -505,3 +505,82 @@ def test_the_barrier_on_measured_states_gets_the_velocity_less_its_estimated_bia
     assert np.linalg.norm(cs.bias_m_s[0] - v[0]) < 0.05
     assert np.linalg.norm(seen[-1][0]) < 0.05  # the filter saw ~0, not the reported 0.3 m/s
     assert np.linalg.norm(seen[0][0] - v[0]) < 1e-12  # before any estimate: as reported
+
+
+def _replay_lossy_swap(flavor: str, seed: int, loss: float = 0.2, lat_s: float = 0.05,
+                       old_filter: bool = False) -> float:
+    """fly's full-state pipeline (the law, its filter, the commanded state and the filter on
+    the measured states) against the emulator's fitted vehicle model (``sitl.vehicle.step`` with
+    the flavour's loop constants and, PX4, its velocity-estimate walk), no sockets: 20 Hz loop,
+    100 Hz physics, 20 Hz telemetry, ``loss`` and ``lat_s`` each way (a lost setpoint leaves the
+    last one in force, as the emulator does), the latency fly would measure. Returns the true
+    minimum distance of the antipodal swap, m. ``old_filter``: the measured-state filter with
+    the law's parameters (the autopilot's lag, no tracking allowance), as before."""
+    from showctl.control.safety import barrier_filter
+    from showctl.flight.gate import FleetLimits, show_with_limits
+    from showctl.sim.plant import VehicleResponse
+    from sitl.flavors.ardupilot import ArduPilotFlavor
+    from sitl.flavors.px4 import PX4Flavor
+    from sitl.vehicle import Command, VehicleState, step
+
+    rng = np.random.default_rng(seed)
+    vp = (PX4Flavor if flavor == "px4" else ArduPilotFlavor).vehicle_defaults
+    ap_ = px4.PX4 if flavor == "px4" else ardupilot.ArduCopter
+    lead, trim = float(ap_.response_lag_s), float(ap_.position_trim_s)
+    show = load_show(Path(__file__).parents[2] / "shows" / "antipodal_12_barrier.yaml")
+    if flavor != "px4":  # the emulator's WPNAV_ACCEL 250 cm/s^2 lowers the show's limits
+        show = show_with_limits(show, FleetLimits(max_horizontal_accel_m_s2=2.5))
+    av, dt, n = show.controller.avoidance, 0.05, show.n
+    resp = VehicleResponse(max(lead, av.lag_s), max(2 * lat_s + dt, av.latency_s), loss=loss)
+    ctrl = controller_from_show(show, None, dt_s=dt, response=resp)
+    assert ctrl.params.barrier is not None
+    cs = CommandedState(n, ctrl.params.limits, np.full(n, lead), dt,
+                        barrier=ctrl.params.barrier, trim_tau_s=np.full(n, trim))
+    if old_filter:
+        cs.filter = barrier_filter(ctrl.params.barrier, n)
+    lift = np.array([0.0, 0.0, float(show.altitude_m)])
+    x0 = np.asarray(show.initial_enu_m, float) + lift
+    st = VehicleState(x0.copy(), np.zeros((n, 3)))
+    cp, cv, ca = x0.copy(), np.zeros((n, 3)), np.zeros((n, 3))
+    up: list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray]] = []
+    down: list[tuple[float, int, np.ndarray, np.ndarray]] = []
+    seen_p, seen_v, seen_t = x0.copy(), np.zeros((n, 3)), np.zeros(n)
+    next_tel = rng.uniform(0.0, 0.05, n)
+    on, use = np.ones(n, dtype=bool), np.ones((n, 3), dtype=bool)
+    best, k, dtp = np.inf, 0, 0.01
+    for q in range(int(round(float(show.duration_s) / dtp)) + 1):
+        t = q * dtp
+        for e in [e for e in up if e[0] <= t + 1e-9]:
+            cp[e[1]], cv[e[1]], ca[e[1]] = e[2], e[3], e[4]
+        up = [e for e in up if e[0] > t + 1e-9]
+        for d in [d for d in down if d[0] <= t + 1e-9]:
+            seen_p[d[1]], seen_v[d[1]], seen_t[d[1]] = d[2], d[3], d[0]
+        down = [d for d in down if d[0] > t + 1e-9]
+        for i in np.flatnonzero(next_tel <= t + 1e-9):
+            next_tel[i] += 0.05
+            if rng.random() >= loss:  # LOCAL_POSITION_NED: the estimate (velocity biased)
+                down.append((t + lat_s, int(i), st.pos_enu_m[i].copy(),
+                             st.vel_enu_m_s[i] + st.bias_enu_m_s[i]))
+        if t >= k * dt - 1e-9:
+            sp = full_state_setpoints(cs, ctrl, show, k * dt, seen_p.copy(), seen_v.copy(),
+                                      t - seen_t, dt, lift_m=lift, active=on, stale=~on)
+            k += 1
+            for i in range(n):
+                if rng.random() >= loss:
+                    up.append((t + lat_s, i, sp.pos_enu_m[i].copy(), sp.vel_enu_m_s[i].copy(),
+                               sp.accel_enu_m_s2[i].copy()))
+        st = step(st, Command(cp.copy(), cv.copy(), ca.copy(), use, use, use, on), dtp, vp,
+                  drift_noise=rng.standard_normal((n, 2)))
+        dd = np.linalg.norm(st.pos_enu_m[:, None] - st.pos_enu_m[None, :], axis=2)
+        best = min(best, float((dd + np.eye(n) * 1e9).min()))
+    return best
+
+
+@pytest.mark.parametrize(("flavor", "seed"), [("px4", 4), ("ardupilot", 2)])
+def test_the_lossy_swap_replayed_on_the_fitted_vehicles_keeps_rho_min(flavor, seed):
+    """The measured-state filter predicts with no lag (the lead takes it out) and allows for the
+    vehicles' tracking error: on the fitted vehicles through 20 % loss and 50 ms each way the
+    swap keeps rho_min (seeds 0-4: PX4 1.279-1.911 m, ArduCopter 1.351-1.714 m over 0-2; with
+    the law's parameters, as before, PX4 1.089-1.461 m, ArduCopter 1.159-1.428 m; the seeds
+    given are the lowest)."""
+    assert _replay_lossy_swap(flavor, seed) >= 1.0
