@@ -330,7 +330,9 @@ def encode_show(pieces: list[LightPieces], lights: Lights | None, duration_s: fl
     if lights is None or not pieces:
         return EncodedLights(tuple(progs), 0, 0)
     bounds = np.unique(np.concatenate([p.start_s for p in pieces] + [np.zeros(1)]))
-    on_grid = bounds[np.abs(bounds * FPS - np.rint(bounds * FPS)) < 1e-6]
+    # boundaries on the grid, at their frame's exact time (an edge accumulated as
+    # 180 + 3 * 0.4 + 0.1 = 181.29999999999998 is the frame at 181.3, where the program changes)
+    on_grid = np.rint(bounds[np.abs(bounds * FPS - np.rint(bounds * FPS)) < 1e-6] * FPS) / FPS
     grid = np.arange(0.0, duration_s + 1e-9, SAMPLE_S)
     checks = np.unique(np.concatenate([grid, on_grid[on_grid <= duration_s]]))
     truth = np.stack([np.asarray(lights.rgb(float(t)), dtype=int) for t in checks])

@@ -107,3 +107,17 @@ def test_no_blink_without_a_regular_run(rows) -> None:
     assert blinks == 0
     assert [k.t_s for k in keys] == [k.t_s for k in keys_from_pieces([p])]
     assert all(k.blink_period_s == 0 for k in keys)
+
+
+def test_export_check_reads_edges_at_their_frames() -> None:
+    """A blink whose edges accumulate float noise (180 + 3 x 0.4 + 0.1 = 181.29999999999998):
+    the export's read-back compares at the frame the program changes at, so it reports no
+    mismatch where there is none (it reported 33 instants on a 400-drone show)."""
+    from showctl.show.reference import Lights
+    from showctl.skybrush.lights import encode_show, pieces_from_lights
+
+    lights = Lights(np.array([0.0, 180.0]), np.zeros(2),
+                    np.array([[[255, 255, 255]] * 2, [[255, 200, 0], [0, 0, 255]]], dtype=float),
+                    np.array([0.0, 0.4]), np.array([0.0, 0.1]))
+    enc = encode_show(pieces_from_lights(lights, 2, 190.0), lights, 190.0)
+    assert enc.checked > 4 * 190 and enc.mismatches == 0
