@@ -1,10 +1,10 @@
 """Skybrush CSV: one file per drone, rows ``time, x, y, z, red, green, blue``.
 
-As Skybrush Studio for Blender writes and reads them: a header ``Time [msec],x [m],y [m],z [m],
-Red,Green,Blue`` (or ``Time_msec,...``), times in integer milliseconds, positions in metres in
-Skybrush's show frame (see :mod:`showctl.skybrush.frames`), colours 0..255; the file's stem names
-the drone; files are usually exchanged as a ZIP. Positions are samples (Skybrush Studio joins
-them with straight lines); each colour holds until the next sample.
+As Skybrush Studio for Blender writes and reads them: a header (``Time_msec,X,Y,Z,R,G,B``, or
+``Time [msec],x [m],y [m],z [m],Red,Green,Blue``), times in integer milliseconds, positions in
+metres in Skybrush's show frame (see :mod:`showctl.skybrush.frames`), colours 0..255; the file's
+stem names the drone; files are usually exchanged as a ZIP. Positions are samples (Skybrush
+Studio joins them with straight lines); each colour holds until the next sample.
 """
 
 from __future__ import annotations
@@ -27,8 +27,11 @@ from showctl.skybrush.lights import LightPieces, pieces_from_lights, pieces_from
 from showctl.skybrush.model import SkybrushShow
 from showctl.skybrush.skyc import drone_names, flown_sampler, structural_times
 
-HEADER = "Time [msec],x [m],y [m],z [m],Red,Green,Blue"
-"""The header line Skybrush Studio writes."""
+HEADER = "Time_msec,X,Y,Z,R,G,B"
+"""The header line written: the one of Skybrush's CSV exporter add-on, and the only header
+Skybrush Studio's "import zipped CSV" operator skips (it skips a first row starting with
+``Time_msec`` and reads every other row as numbers, so the ``Time [msec],x [m],...`` header of
+Studio's newer exporter is refused there); both are read here."""
 
 
 def _natural(name: str) -> list[object]:

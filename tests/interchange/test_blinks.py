@@ -215,6 +215,9 @@ def test_csv_keeps_every_blink_edge_both_ways(tmp_path: Path):
     src.write_text(SMALL_SHOW[: SMALL_SHOW.index("lights:")] + LIGHTS, encoding="utf-8")
     out = tmp_path / "csv"
     assert cli("export", str(src), "--format", "csv", "--out", str(out))[0] == 0
+    # the header Skybrush Studio's zipped-CSV importer skips (it reads any other as numbers)
+    head = (out / "drone_002.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert head.lower().startswith("time_msec")
     rows = np.loadtxt(out / "drone_002.csv", delimiter=",", skiprows=1)
     a = load_show(src)
     t_ms = rows[:, 0]
