@@ -357,8 +357,9 @@ def link_driven(n: int, ticks: int, path: str, flavor: str = "px4") -> dict[str,
         for link in emu.links:
             link.flush()
 
-    for _ in range(60):  # 3 s: boot, every vehicle heard
+    for tick in range(60):  # 3 s: boot, every vehicle heard
         emulator_tick()
+        fleet._last_hb_sent = -np.inf if tick % 20 == 0 else np.inf
         fleet.poll(0.0)
     keys = fleet.keys()
     cpu: list[float] = []
@@ -366,8 +367,12 @@ def link_driven(n: int, ticks: int, path: str, flavor: str = "px4") -> dict[str,
     received0 = fleet.messages_received()
     z = np.zeros((len(keys), 3))
     pos = np.tile([0.0, 0.0, -5.0], (len(keys), 1))
-    for _ in range(ticks):
+    for tick in range(ticks):
         emulator_tick()
+        if tick % 20 == 0:  # the GCS HEARTBEAT at 1 Hz of sim time (the emulator's clock)
+            fleet._last_hb_sent = -np.inf
+        else:
+            fleet._last_hb_sent = np.inf
         c0 = time.thread_time()
         fleet.poll(0.0)
         c1 = time.thread_time()
