@@ -25,7 +25,7 @@ re-sends. This module does what the ground stations do, per parameter:
   :data:`RTO_MAX_S`, :data:`RTO_INITIAL_S` before the first answer; only requests sent once are
   measured (Karn's rule: the answer to a re-sent request may be the answer to either); each
   re-send of the same parameter waits :data:`BACKOFF` times longer for every earlier request of it
-  that nothing vouches for (below; up to :data:`RTO_MAX_S`), so a round trip that grew beyond the
+  that nothing vouches for (above; up to :data:`RTO_MAX_S`), so a round trip that grew beyond the
   estimate is still caught, while on a link that answers a silence is taken for loss;
 * **a window per vehicle** (:data:`WINDOW` requests outstanding), as a radio's buffers want, not a
   burst of every parameter at once;

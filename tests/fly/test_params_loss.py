@@ -110,3 +110,18 @@ def test_what_fails_after_the_retries_is_named_per_vehicle(lossy_fleet):
         assert fleet.clock() - t0 < 1.0
         assert "NO_SUCH_PARAM" in p.failed(keys[0])
         assert np.isfinite(p.last_batch_s)
+
+
+@pytest.mark.timeout(60)
+def test_a_silent_vehicle_is_not_taken_for_one_without_the_parameter(lossy_fleet):
+    """Nothing answered vouches for nothing: a read of a silenced vehicle does not give up after
+    the few tries (MIN_READ_ATTEMPTS) that do on a link that answers; it runs to the bound."""
+    emu, fleet = lossy_fleet
+    key = sorted(fleet.vehicles)[-1]
+    emu.silence(len(fleet.vehicles) - 1)  # its radio dies (last test of the module)
+    with FleetParams(fleet) as p:
+        p.read({key: ["COM_OF_LOSS_T"]}, timeout_s=2.0)
+        why = p.failed(key)["COM_OF_LOSS_T"]
+    assert why.startswith("no PARAM_VALUE after ") and why.endswith("in 2.0 s"), why
+    assert p.last_batch_s >= 1.95  # given up by the bound, not after MIN_READ_ATTEMPTS tries
+    assert int(why.split()[3]) >= 2  # re-sent meanwhile (backing off: nothing vouched for them)
