@@ -184,8 +184,9 @@ def run_one(
         finally:
             if prof is not None:
                 prof.disable()
-                prof.dump_stats(f"{profile}.{n}")
-                breakdown = profile_breakdown(prof)
+                if rec_ticks(show_cpu):  # pstats refuses an empty profile
+                    prof.dump_stats(f"{profile}.{n}")
+                    breakdown = profile_breakdown(f"{profile}.{n}")
             fleet.close()
             flight_log.removeHandler(echo)
         rep: dict[str, Any] = {} if flight.report is None else flight.report.as_dict()
@@ -262,6 +263,11 @@ def profile_breakdown(prof: Any, top: int = 12) -> dict[str, Any]:
              "share": round(tt / total, 3)} for w, tt, ct in rows[:top]
         ],
     }  # fmt: skip
+
+
+def rec_ticks(rec: _ShowCpu) -> int:
+    """Show ticks recorded so far."""
+    return len(rec.tick_cpu_s)
 
 
 class _ShowCpu:
