@@ -467,8 +467,10 @@ def merge_fades(keys: list[LightKey], pieces: list[LightPieces], duration_s: flo
     starts to where it ends (a half frame either side tried on ``.skyc``, and fade lengths round
     first), kept only where it agrees with the programs as a blink's colours must (same bytes at
     every 0.25 s sample, within a byte plus a frame's change between); ``(keys, merged)``."""
-    if frame_s is None or len(keys) < 3:
+    if len(keys) < 3:
         return keys, 0
+    if frame_s is None:
+        return merge_staircases(keys, pieces, duration_s)
     tl = _Timeline(pieces)
     half = 0.5 * frame_s
     merged = 0
@@ -503,6 +505,83 @@ def merge_fades(keys: list[LightKey], pieces: list[LightPieces], duration_s: flo
                         keys, done = cand, True
                         break
                 if done:
+                    break
+            if done:
+                merged += 1
+                break
+    return keys, merged
+
+
+def _staircases(keys: list[LightKey], max_step_s: float) -> list[tuple[int, int]]:
+    """``(a, b)`` index ranges of at least three consecutive step keys at most ``max_step_s``
+    apart, none blinking: a fade sampled by a CSV's rows (each row's colour held to the next)."""
+    out = []
+    a = None
+    for k in range(1, len(keys)):
+        kk, prev = keys[k], keys[k - 1]
+        ok = kk.fade_s == 0 and kk.blink_period_s == 0 and prev.blink_period_s == 0 \
+            and kk.t_s - prev.t_s <= max_step_s + 1e-9 and (a is not None or prev.fade_s == 0)
+        if ok and a is None:
+            a = k - 1 if k >= 2 else k
+        elif not ok and a is not None:
+            if k - a >= 3:
+                out.append((a, k - 1))
+            a = None
+    if a is not None and len(keys) - a >= 3:
+        out.append((a, len(keys) - 1))
+    return out
+
+
+def merge_staircases(keys: list[LightKey], pieces: list[LightPieces], duration_s: float,
+                     max_step_s: float = SAMPLE_S) -> tuple[list[LightKey], int]:
+    """``keys`` (of CSV rows) with each staircase of step keys that a linear fade's samples make
+    (:func:`_staircases`) written as that fade: its start and end where the line through the
+    steps meets the colours before and after (round fade lengths first), kept only where it
+    agrees with the rows (the same bytes at every 0.25 s sample, within a byte plus what the
+    fade moves in a row's hold between); ``(keys, merged)``."""
+    tl = _Timeline(pieces)
+    merged = 0
+    for a, b in reversed(_staircases(keys, max_step_s)):
+        if a < 1:
+            continue
+        c0 = np.asarray(keys[a - 1].rgb, dtype=float)
+        c1 = np.asarray(keys[b].rgb, dtype=float)
+        span = np.abs(c1 - c0)
+        if float(np.max(span)) < 2:
+            continue
+        i, ch = np.unravel_index(int(np.argmax(span)), span.shape)
+        t = np.array([k.t_s for k in keys[a:b + 1]])
+        v = np.array([float(k.rgb[i, ch]) for k in keys[a:b + 1]])
+        inner = (v != c1[i, ch])  # the last rows hold the end colour already
+        if np.count_nonzero(inner) < 2:
+            continue
+        beta, alpha = np.polyfit(t[inner], v[inner], 1)
+        if beta == 0:
+            continue
+        s_est = float((c0[i, ch] - alpha) / beta)
+        e_est = float((c1[i, ch] - alpha) / beta)
+        lo = keys[a - 1].t_s
+        hi = keys[b + 1].t_s if b + 1 < len(keys) else duration_s + 1e-6
+        done = False
+        # the row where the end colour appears (the key's own time when it is a row), then
+        # where the line meets it
+        for e in dict.fromkeys([round(keys[b].t_s, _R), round(e_est, 2), round(e_est, 3),
+                                round(e_est, 6)]):
+            if not float(t[-2]) < e <= keys[b].t_s + 1e-9:
+                continue
+            rounds = [e - round(round((e - s_est) / g) * g, _R) for g in SNAP_GRIDS_S]
+            for s in dict.fromkeys(round(c, _R) for c in
+                                   [*(r for r in rounds if abs(r - s_est) < max_step_s),
+                                    round(s_est, 2), round(s_est, 3)]):
+                if not lo - 1e-9 <= s < min(e, t[0] + 1e-9):
+                    continue
+                cand = [*keys[:a], LightKey(round(e, _R), c1, round(e - s, _R)), *keys[b + 1:]]
+                if not _valid(cand):
+                    continue
+                tol = 1.0 + max_step_s * float(np.max(span)) / max(e - s, 1e-9)
+                if len(_agrees(lights_from_keys(cand), tl, lo,
+                               min(hi, duration_s + 1e-6), tol)) == 0:
+                    keys, done = cand, True
                     break
             if done:
                 merged += 1

@@ -114,12 +114,12 @@ def to_show_file(sb: SkybrushShow, *, tol_m: float = DEFAULT_TOL_M) -> Imported:
     for key in keys:
         if key.t_s > duration + 1e-9:
             break
-        e: dict[str, Any] = {"t": round(key.t_s, 6), "rgb": _rgb(key.rgb)}
+        e: dict[str, Any] = {"t": round(float(key.t_s), 6), "rgb": _rgb(key.rgb)}
         if key.fade_s > 0:
-            e["fade_s"] = round(key.fade_s, 6)
+            e["fade_s"] = round(float(key.fade_s), 6)
         if key.blink_period_s > 0:
-            e["blink"] = {"period_s": round(key.blink_period_s, 6),
-                          "on_s": round(key.blink_on_s, 6)}
+            e["blink"] = {"period_s": round(float(key.blink_period_s), 6),
+                          "on_s": round(float(key.blink_on_s), 6)}
         lights.append(e)
     safety: dict[str, Any] = {}
     for name, value in sb.validation.items():

@@ -206,7 +206,8 @@ def test_csv_keeps_every_blink_edge_both_ways(tmp_path: Path):
     """Skybrush CSV rows carry their own times (Skybrush Studio's importer reads each row's
     timestamp and holds its colour until the next row), so the export adds a row at every
     colour edge, with the flown position at that instant: the import gets every edge exactly
-    (to the ms; these are on it) and writes the four blinks back as the show's own keys."""
+    (to the ms; these are on it) and writes the four blinks, and the fades the rows sample as
+    steps, back as the show's own keys."""
     import yaml
 
     from showctl.skybrush.skyc import flown_sampler
@@ -233,6 +234,10 @@ def test_csv_keeps_every_blink_edge_both_ways(tmp_path: Path):
     keys = yaml.safe_load(yml.read_text(encoding="utf-8"))["lights"]
     blinks = [(k["t"], k["blink"]["period_s"], k["blink"]["on_s"]) for k in keys if "blink" in k]
     assert blinks == [(t0, p, on) for t0, _, p, on in BLINKS]
+    # and the fades, sampled as steps by the rows, back as fades: the very keys of the show
+    want = yaml.safe_load(LIGHTS)["lights"]
+    assert [(k["t"], k.get("fade_s", 0), k.get("blink"), k["rgb"]) for k in keys] == \
+        [(w["t"], w.get("fade_s", 0), w.get("blink"), w["rgb"]) for w in want]
     t = np.arange(0.0, a.duration_s + 1e-9, 0.25)
     np.testing.assert_array_equal(colours(b, t), colours(a, t))
     for e, off in _edges():
