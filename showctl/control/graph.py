@@ -316,12 +316,17 @@ def _spectrum_arpack(mat: sp.spmatrix, *, pinned: bool, scale: float) -> Spectru
     n = m.shape[0]
     sym = is_symmetric(m)
     exact = True
+    # ARPACK's default start vector is random: a fixed one makes the gains (and so every flight
+    # planned from them) the same bits on every run. Not the all-ones vector, which spans the
+    # Laplacian's null space.
+    v0 = np.random.default_rng(0).uniform(0.5, 1.5, n)
     if sym:
-        lam_max = float(spla.eigsh(m, k=1, which="LA", return_eigenvectors=False)[0])
+        lam_max = float(spla.eigsh(m, k=1, which="LA", return_eigenvectors=False, v0=v0)[0])
         # Shift-invert about a small negative sigma: L - sigma I is positive definite.
         sigma = -1e-6 * scale
         nev = 1 if pinned else 2
-        vals = spla.eigsh(m, k=nev, sigma=sigma, which="LM", return_eigenvectors=False)
+        vals = spla.eigsh(m, k=nev, sigma=sigma, which="LM", return_eigenvectors=False,
+                          v0=v0)
         vals = np.sort(vals.real)
         zero_mult = 0 if pinned else int(np.count_nonzero(np.abs(vals) < 1e-7 * scale))
         alpha = float(vals[-1]) if not pinned else float(vals[0])
@@ -339,7 +344,8 @@ def _spectrum_arpack(mat: sp.spmatrix, *, pinned: bool, scale: float) -> Spectru
         )
     nev = min(8, n - 2)
     try:
-        vals = spla.eigs(m, k=nev, which="SR", return_eigenvectors=False, maxiter=20 * n)
+        vals = spla.eigs(m, k=nev, which="SR", return_eigenvectors=False, maxiter=20 * n,
+                         v0=v0)
     except spla.ArpackNoConvergence as exc:  # keep what converged
         vals = exc.eigenvalues
         exact = False

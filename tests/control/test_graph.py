@@ -99,6 +99,18 @@ def test_arpack_matches_dense_on_knn() -> None:
     )
 
 
+def test_arpack_gives_the_same_bits_on_every_call() -> None:
+    """ARPACK starts from a fixed vector, not a random one: gains planned twice are equal."""
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(0, 40, (300, 3))
+    lap = laplacian(adjacency(300, "knn", k=6, formation_enu_m=pts))
+    runs = [_spectrum_arpack(lap, pinned=False, scale=20.0) for _ in range(4)]
+    assert len({(r.alpha, r.lambda_max_abs) for r in runs}) == 1
+    pin = pinned_matrix(lap, np.ones(300))
+    pinned = [_spectrum_arpack(pin, pinned=True, scale=20.0).alpha for _ in range(4)]
+    assert len(set(pinned)) == 1
+
+
 @pytest.mark.timeout(60)
 def test_large_knn_spectrum_is_sparse() -> None:
     rng = np.random.default_rng(3)
