@@ -524,8 +524,11 @@ def _staircases(keys: list[LightKey], max_step_s: float) -> list[tuple[int, int]
         if ok and a is None:
             a = k - 1 if k >= 2 else k
         elif not ok and a is not None:
-            if k - a >= 3:
-                out.append((a, k - 1))
+            # a blinking step key may end the staircase (the fade into a blink)
+            last = k if (kk.fade_s == 0 and kk.blink_period_s > 0
+                         and kk.t_s - prev.t_s <= max_step_s + 1e-9) else k - 1
+            if last - a >= 2:
+                out.append((a, last))
             a = None
     if a is not None and len(keys) - a >= 3:
         out.append((a, len(keys) - 1))
@@ -565,8 +568,10 @@ def merge_staircases(keys: list[LightKey], pieces: list[LightPieces], duration_s
         done = False
         # the row where the end colour appears (the key's own time when it is a row), then
         # where the line meets it
-        for e in dict.fromkeys([round(keys[b].t_s, _R), round(e_est, 2), round(e_est, 3),
-                                round(e_est, 6)]):
+        ends = [round(keys[b].t_s, _R)]
+        if keys[b].blink_period_s == 0:
+            ends += [round(e_est, 2), round(e_est, 3), round(e_est, 6)]
+        for e in dict.fromkeys(ends):
             if not float(t[-2]) < e <= keys[b].t_s + 1e-9:
                 continue
             rounds = [e - round(round((e - s_est) / g) * g, _R) for g in SNAP_GRIDS_S]
@@ -575,7 +580,8 @@ def merge_staircases(keys: list[LightKey], pieces: list[LightPieces], duration_s
                                     round(s_est, 2), round(s_est, 3)]):
                 if not lo - 1e-9 <= s < min(e, t[0] + 1e-9):
                     continue
-                cand = [*keys[:a], LightKey(round(e, _R), c1, round(e - s, _R)), *keys[b + 1:]]
+                key = replace(keys[b], t_s=round(e, _R), rgb=c1, fade_s=round(e - s, _R))
+                cand = [*keys[:a], key, *keys[b + 1:]]
                 if not _valid(cand):
                     continue
                 tol = 1.0 + max_step_s * float(np.max(span)) / max(e - s, 1e-9)
