@@ -100,19 +100,19 @@ def loss_run_ticks(loss: float, quantile: float = LOSS_QUANTILE) -> int:
 def ramp_response(t_s: np.ndarray, lag_s: float) -> np.ndarray:
     """Position response to a unit acceleration command switched on at ``t = 0`` (at rest):
     ``t^2/2 - tau t + tau^2 (1 - exp(-t/tau))`` for ``t > 0``, 0 before (m per m/s^2)."""
-    t = np.maximum(np.asarray(t_s, dtype=float), 0.0)
+    t: np.ndarray = np.maximum(np.asarray(t_s, dtype=float), 0.0)
     if lag_s <= 0.0:
         out: np.ndarray = 0.5 * t * t
         return out
     tau = lag_s
-    out = 0.5 * t * t - tau * t + tau * tau * (-np.expm1(-t / tau))
-    return out
+    res: np.ndarray = 0.5 * t * t - tau * t + tau * tau * (-np.expm1(-t / tau))
+    return res
 
 
 def free_response(t_s: np.ndarray, lag_s: float) -> np.ndarray:
     """Position response to an initial acceleration ``a0 = 1`` with no command (it decays
     with ``tau``): ``tau t - tau^2 (1 - exp(-t/tau))`` (0 without lag), m per m/s^2."""
-    t = np.maximum(np.asarray(t_s, dtype=float), 0.0)
+    t: np.ndarray = np.maximum(np.asarray(t_s, dtype=float), 0.0)
     if lag_s <= 0.0:
         return np.zeros_like(t)
     tau = lag_s
