@@ -124,7 +124,8 @@ def test_hi40_passes_preflight_on_the_default_thresholds():
     rep.extend(ll)
     assert rep.passed, [f.message for f in rep.findings]
     # a loss of the ground station at its worst moment keeps every pair above rho_min (1 m);
-    # measured: PX4 2.49 m, ArduCopter 1.74 m (below safety.min_distance_m: the verdict says so)
+    # measured: PX4 2.49 m (one set), ArduCopter 1.81 m (per-formation heights; one set 1.74 m);
+    # below safety.min_distance_m, and the verdict says so
     for ap, r in reports.items():
         assert r.forecast.min_distance_m > show.controller.avoidance.rho_min, ap
         assert r.verdict in ("ok", "below_min_distance"), ap
