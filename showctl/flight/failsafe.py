@@ -54,8 +54,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-if TYPE_CHECKING:  # the gate imports preflight, which imports this module's forecast
-    from showctl.flight.gate import FleetParams
+if TYPE_CHECKING:
+    from showctl.link.params import FleetParams
     from showctl.show.model import Show
     from showctl.vehicle_status import VehicleStatus
 
@@ -1132,8 +1132,8 @@ def read_failsafe(
     read. (Here, not in preflight: it opens the vehicles' links.)"""
     from showctl.errors import LinkError
     from showctl.flight.discovery import discover
-    from showctl.flight.gate import FleetParams
     from showctl.link.fleet import open_fleet
+    from showctl.link.params import FleetParams
 
     rows: list[tuple[int, tuple[int, int], str, dict[str, float]]] = []
     for i, k in enumerate(vehicle_of_drone):
@@ -1322,7 +1322,7 @@ def param_io(params: FleetParams) -> tuple[object, object]:
     one PARAM_SET in the parameter's own type (False: never read, type unknown)."""
     from pymavlink.dialects.v20 import ardupilotmega as mav
 
-    from showctl.flight.gate import encode_param
+    from showctl.link.params import encode_param
 
     fleet = params.fleet
 
