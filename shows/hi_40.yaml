@@ -9,7 +9,7 @@ controller:
   gains: auto
   anchoring: {enabled: true, k_p: 1.0}
 # limits: what the vehicles can do. Both autopilots descend at 1.5 m/s by default (PX4
-# MPC_Z_VEL_MAX_DN, ArduCopter WPNAV_SPEED_DN), below safety.max_vertical_speed_m_s (2 m/s): t: auto
+# MPC_Z_VEL_MAX_DN, ArduCopter WPNAV_SPEED_DN), below safety.allowed_vertical_speed_m_s (2 m/s): t: auto
 # plans within it, so the vehicles are never asked for more than they fly.
 limits: {max_speed_m_s: 8, max_vertical_speed_m_s: 1.5, max_accel_m_s2: 4}
 altitude_m: 5

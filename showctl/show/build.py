@@ -250,9 +250,9 @@ def build_show(m: S.ShowFile, data: dict[str, Any], fname: str, errs: ErrorLog) 
     safety = SafetySpec(
         min_distance_m=s.min_distance_m,
         max_altitude_m=s.max_altitude_m,
-        max_horizontal_speed_m_s=s.max_horizontal_speed_m_s,
-        max_vertical_speed_m_s=s.max_vertical_speed_m_s,
-        max_accel_m_s2=s.max_accel_m_s2,
+        allowed_horizontal_speed_m_s=s.allowed_horizontal_speed_m_s,
+        allowed_vertical_speed_m_s=s.allowed_vertical_speed_m_s,
+        allowed_accel_m_s2=s.allowed_accel_m_s2,
         min_nav_altitude_m=s.min_nav_altitude_m,
         geofence=None,
         geofence_action=s.geofence_action,

@@ -38,6 +38,15 @@ _UNION_EXPECT = {
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
 
 
+RENAMED: dict[tuple[str, ...], str] = {
+    ("safety", f"max_{q}"): (
+        f"renamed: write safety.allowed_{q} (what preflight allows; limits.max_{q} is what "
+        "the controller may command)")
+    for q in ("horizontal_speed_m_s", "vertical_speed_m_s", "accel_m_s2")
+}
+"""Keys of earlier show-file versions, by (block, key): the message that names the new key."""
+
+
 def fmt_path(path: Path) -> str:
     """``formations[1].offsets``; keys that are not plain names as ``['a key']``."""
     out = ""
@@ -280,6 +289,10 @@ def report_pydantic(exc: pydantic.ValidationError, data: Any, errs: ErrorLog) ->
         types = {e["type"] for e in items}
         if "extra_forbidden" in types:
             key = path[-1] if path else "?"
+            new = RENAMED.get(tuple(str(p) for p in path[-2:]))
+            if new is not None:
+                errs.add(path, new, key=True)
+                continue
             allowed = _allowed_keys(path[:-1])
             hint = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
             extra = f" (did you mean '{hint[0]}'?)" if hint else ""

@@ -20,22 +20,22 @@ class EffectiveLimits:
     Attributes
     ----------
     max_horizontal_speed_m_s
-        ``min(safety.max_horizontal_speed_m_s, limits.max_horizontal_speed_m_s,
+        ``min(safety.allowed_horizontal_speed_m_s, limits.max_horizontal_speed_m_s,
         limits.max_speed_m_s)``: horizontal speed (norm of x, y).
     max_vertical_speed_m_s
-        ``min(safety.max_vertical_speed_m_s, limits.max_vertical_speed_m_s,
+        ``min(safety.allowed_vertical_speed_m_s, limits.max_vertical_speed_m_s,
         limits.max_speed_m_s)``: vertical speed (magnitude of z).
     max_accel_m_s2
-        ``min(safety.max_accel_m_s2, limits.max_accel_m_s2)``: acceleration (3D norm).
+        ``min(safety.allowed_accel_m_s2, limits.max_accel_m_s2)``: acceleration (3D norm).
     max_horizontal_accel_m_s2
         ``min(max_accel_m_s2, limits.max_horizontal_accel_m_s2)``: the vehicle's horizontal
         acceleration limit, when it is lower than the 3D one (``safety`` has no per-axis figure).
     max_vertical_accel_m_s2
         ``min(max_accel_m_s2, limits.max_vertical_accel_m_s2)``: likewise, vertical.
     climb_speed_m_s
-        ``min(safety.max_vertical_speed_m_s, limits.max_vertical_speed_m_s)``: the vertical speed
-        of the takeoff climb and the landing descent (flown straight up and down; not capped by
-        ``limits.max_speed_m_s``, as fly and the battery estimate have always computed it).
+        ``min(safety.allowed_vertical_speed_m_s, limits.max_vertical_speed_m_s)``: the vertical
+        speed of the takeoff climb and the landing descent (flown straight up and down; not capped
+        by ``limits.max_speed_m_s``, as fly and the battery estimate have always computed it).
     """
 
     max_horizontal_speed_m_s: float
@@ -64,39 +64,41 @@ def effective_limits(show: Show) -> EffectiveLimits:
 def limits_of(s: SafetySpec, lim: LimitsSpec) -> EffectiveLimits:
     """The :class:`EffectiveLimits` of a ``safety`` and a ``limits`` block (before the show is
     built: the planner of ``t: auto`` needs them)."""
-    accel = min(float(s.max_accel_m_s2), float(lim.max_accel_m_s2))
+    accel = min(float(s.allowed_accel_m_s2), float(lim.max_accel_m_s2))
     return EffectiveLimits(
         max_horizontal_speed_m_s=min(
-            float(s.max_horizontal_speed_m_s),
+            float(s.allowed_horizontal_speed_m_s),
             float(lim.max_horizontal_speed_m_s),
             float(lim.max_speed_m_s),
         ),
         max_vertical_speed_m_s=min(
-            float(s.max_vertical_speed_m_s),
+            float(s.allowed_vertical_speed_m_s),
             float(lim.max_vertical_speed_m_s),
             float(lim.max_speed_m_s),
         ),
         max_accel_m_s2=accel,
         max_horizontal_accel_m_s2=min(accel, float(lim.max_horizontal_accel_m_s2)),
         max_vertical_accel_m_s2=min(accel, float(lim.max_vertical_accel_m_s2)),
-        climb_speed_m_s=min(float(s.max_vertical_speed_m_s), float(lim.max_vertical_speed_m_s)),
+        climb_speed_m_s=min(float(s.allowed_vertical_speed_m_s),
+                            float(lim.max_vertical_speed_m_s)),
     )
 
 
 def binding_key(show: Show, quantity: str) -> str:
     """The key whose value is the effective limit of ``quantity`` (``horizontal_speed``,
     ``vertical_speed``, ``acceleration``, ``horizontal_accel``, ``vertical_accel``), with what it
-    is, for messages that name the key to change: e.g. ``"safety.max_vertical_speed_m_s (the
+    is, for messages that name the key to change: e.g. ``"safety.allowed_vertical_speed_m_s (the
     preflight threshold)"``. On a tie the ``safety`` key is named."""
     s, lim = show.safety, show.limits
     cands: dict[str, list[tuple[str, float]]] = {
-        "horizontal_speed": [("safety.max_horizontal_speed_m_s", s.max_horizontal_speed_m_s),
+        "horizontal_speed": [("safety.allowed_horizontal_speed_m_s",
+                              s.allowed_horizontal_speed_m_s),
                              ("limits.max_horizontal_speed_m_s", lim.max_horizontal_speed_m_s),
                              ("limits.max_speed_m_s", lim.max_speed_m_s)],
-        "vertical_speed": [("safety.max_vertical_speed_m_s", s.max_vertical_speed_m_s),
+        "vertical_speed": [("safety.allowed_vertical_speed_m_s", s.allowed_vertical_speed_m_s),
                            ("limits.max_vertical_speed_m_s", lim.max_vertical_speed_m_s),
                            ("limits.max_speed_m_s", lim.max_speed_m_s)],
-        "acceleration": [("safety.max_accel_m_s2", s.max_accel_m_s2),
+        "acceleration": [("safety.allowed_accel_m_s2", s.allowed_accel_m_s2),
                          ("limits.max_accel_m_s2", lim.max_accel_m_s2)],
         "horizontal_accel": [("limits.max_horizontal_accel_m_s2",
                               lim.max_horizontal_accel_m_s2)],

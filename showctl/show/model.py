@@ -141,9 +141,9 @@ class SafetySpec:
 
     min_distance_m: float = 3.0
     max_altitude_m: float = 150.0
-    max_horizontal_speed_m_s: float = 8.0
-    max_vertical_speed_m_s: float = 2.0
-    max_accel_m_s2: float = 4.0
+    allowed_horizontal_speed_m_s: float = 8.0
+    allowed_vertical_speed_m_s: float = 2.0
+    allowed_accel_m_s2: float = 4.0
     min_nav_altitude_m: float = 2.5
     geofence: GeofenceSpec | None = None
     geofence_action: Literal["land-vehicle", "land-all"] = "land-vehicle"

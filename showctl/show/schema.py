@@ -137,34 +137,34 @@ class ControllerModel(_Model):
 
 
 _LIMITS = ("VEHICLE LIMIT: what the controller may command (it saturates to it); preflight's "
-           "threshold is safety.{}; t: auto plans within the lower of the two")
+           "threshold is safety.allowed_{}; t: auto plans within the lower of the two")
 _SAFETY = ("PREFLIGHT THRESHOLD: what preflight allows (a finding above it); the controller's "
-           "saturation is limits.{}; t: auto plans within the lower of the two")
+           "saturation is limits.max_{}; t: auto plans within the lower of the two")
 
 
 class LimitsModel(_Model):
     """VEHICLE LIMITS the controller saturates to (m/s, m/s^2): what it may command.
 
-    Not the ``safety`` thresholds of preflight, which have the same names; ``t: auto`` plans
-    within the lower of the two (:func:`showctl.show.limits.effective_limits`).
+    Not the ``safety.allowed_*`` thresholds of preflight (named apart on purpose); ``t: auto``
+    plans within the lower of the two (:func:`showctl.show.limits.effective_limits`).
     """
 
     max_speed_m_s: PosFloat = Field(default=8.0, description="speed (3D), m/s. " + _LIMITS.format(
-        "max_horizontal_speed_m_s and max_vertical_speed_m_s"))
+        "horizontal_speed_m_s and safety.allowed_vertical_speed_m_s"))
     max_accel_m_s2: PosFloat = Field(default=4.0, description="acceleration (3D), m/s^2. " +
-                                     _LIMITS.format("max_accel_m_s2"))
+                                     _LIMITS.format("accel_m_s2"))
     max_horizontal_speed_m_s: PosFloat | None = Field(
         default=None, description="horizontal speed, m/s (default max_speed_m_s). " +
-        _LIMITS.format("max_horizontal_speed_m_s"))
+        _LIMITS.format("horizontal_speed_m_s"))
     max_vertical_speed_m_s: PosFloat | None = Field(
         default=None, description="vertical speed, m/s (default max_speed_m_s). " +
-        _LIMITS.format("max_vertical_speed_m_s"))
+        _LIMITS.format("vertical_speed_m_s"))
     max_horizontal_accel_m_s2: PosFloat | None = Field(
         default=None, description="horizontal acceleration, m/s^2 (default max_accel_m_s2). " +
-        _LIMITS.format("max_accel_m_s2"))
+        _LIMITS.format("accel_m_s2"))
     max_vertical_accel_m_s2: PosFloat | None = Field(
         default=None, description="vertical acceleration, m/s^2 (default max_accel_m_s2). " +
-        _LIMITS.format("max_accel_m_s2"))
+        _LIMITS.format("accel_m_s2"))
 
 
 class ShapeModel(_Model):
@@ -332,7 +332,10 @@ class LinkLossModel(_Model):
 class SafetyModel(_Model):
     """PREFLIGHT THRESHOLDS (defaults: Skybrush Studio's): what preflight allows.
 
-    Not the vehicle ``limits`` the controller saturates to, which have the same names.
+    Not the vehicle ``limits.max_*`` the controller saturates to: the speed and acceleration
+    thresholds are ``allowed_*`` so that the two cannot be mistaken for each other (the keys
+    ``safety.max_*_speed_m_s`` and ``safety.max_accel_m_s2`` of earlier versions are refused with
+    their new names).
     """
 
     min_distance_m: PosFloat = Field(
@@ -341,14 +344,13 @@ class SafetyModel(_Model):
     max_altitude_m: PosFloat = Field(
         default=150.0, description="PREFLIGHT THRESHOLD: highest flown "
         "height, m above the ground")
-    max_horizontal_speed_m_s: PosFloat = Field(default=8.0, description="horizontal speed, m/s. " +
-                                               _SAFETY.format("max_horizontal_speed_m_s"))
-    max_vertical_speed_m_s: PosFloat = Field(
+    allowed_horizontal_speed_m_s: PosFloat = Field(
+        default=8.0, description="horizontal speed, m/s. " + _SAFETY.format("horizontal_speed_m_s"))
+    allowed_vertical_speed_m_s: PosFloat = Field(
         default=2.0, description="vertical speed, m/s (also the "
-        "takeoff climb and landing descent). " +
-        _SAFETY.format("max_vertical_speed_m_s"))
-    max_accel_m_s2: PosFloat = Field(default=4.0, description="acceleration (3D), m/s^2. " +
-                                     _SAFETY.format("max_accel_m_s2"))
+        "takeoff climb and landing descent). " + _SAFETY.format("vertical_speed_m_s"))
+    allowed_accel_m_s2: PosFloat = Field(default=4.0, description="acceleration (3D), m/s^2. " +
+                                         _SAFETY.format("accel_m_s2"))
     min_nav_altitude_m: NonNegFloat = Field(default=2.5, description="PREFLIGHT THRESHOLD: lowest "
                                             "height of a drone moving sideways, m")
     geofence: GeofenceModel | None = Field(

@@ -36,8 +36,8 @@ trajectory at any sample, m."""
 _SAFETY = {
     "minDistance": "min_distance_m",
     "maxAltitude": "max_altitude_m",
-    "maxVelocityXY": "max_horizontal_speed_m_s",
-    "maxVelocityZ": "max_vertical_speed_m_s",
+    "maxVelocityXY": "allowed_horizontal_speed_m_s",
+    "maxVelocityZ": "allowed_vertical_speed_m_s",
 }
 
 

@@ -381,8 +381,8 @@ def write_skyc(path: str | os.PathLike[str], show: Show, *, tol_m: float = 5e-4)
             "environment": {"type": "outdoor"},
             "settings": {"validation": {
                 "minDistance": s.min_distance_m, "maxAltitude": s.max_altitude_m,
-                "maxVelocityXY": s.max_horizontal_speed_m_s,
-                "maxVelocityZ": s.max_vertical_speed_m_s,
+                "maxVelocityXY": s.allowed_horizontal_speed_m_s,
+                "maxVelocityZ": s.allowed_vertical_speed_m_s,
             }},
             "swarm": {"drones": drones},
             "meta": {"title": show.name},

@@ -17,13 +17,13 @@ def _messages(**extra: object) -> dict[str, str]:
 
 def test_vertical_speed_names_the_safety_threshold() -> None:
     msg = _messages()["vertical_speed"]
-    assert "safety.max_vertical_speed_m_s (the preflight threshold): raise it or lengthen the " \
-           "transition" in msg
+    assert ("safety.allowed_vertical_speed_m_s (the preflight threshold): raise it or lengthen "
+            "the transition") in msg
 
 
 def test_vertical_speed_names_the_vehicle_limit_when_it_is_lower() -> None:
     msgs = _messages(limits={"max_speed_m_s": 8, "max_vertical_speed_m_s": 1.5},
-                     safety={"max_vertical_speed_m_s": 4})
+                     safety={"allowed_vertical_speed_m_s": 4})
     assert "limits.max_vertical_speed_m_s (the vehicle limit)" in msgs["vertical_speed"]
 
 

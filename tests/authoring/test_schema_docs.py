@@ -34,8 +34,12 @@ def test_every_key_has_a_description_with_its_unit() -> None:
 
 def test_limits_and_safety_name_each_other() -> None:
     props = _props(_schema())
-    for k in ("max_horizontal_speed_m_s", "max_vertical_speed_m_s", "max_accel_m_s2"):
-        lim = str(props[("LimitsModel", k)]["description"])
-        saf = str(props[("SafetyModel", k)]["description"])
-        assert lim.count("VEHICLE LIMIT") == 1 and f"safety.{k}" in lim, lim
-        assert saf.count("PREFLIGHT THRESHOLD") == 1 and f"limits.{k}" in saf, saf
+    for q in ("horizontal_speed_m_s", "vertical_speed_m_s", "accel_m_s2"):
+        lim = str(props[("LimitsModel", f"max_{q}")]["description"])
+        saf = str(props[("SafetyModel", f"allowed_{q}")]["description"])
+        assert lim.count("VEHICLE LIMIT") == 1 and f"safety.allowed_{q}" in lim, lim
+        assert saf.count("PREFLIGHT THRESHOLD") == 1 and f"limits.max_{q}" in saf, saf
+    # the two blocks never share a key name (#11: impossible to mistake)
+    lim_keys = {k for (m, k) in props if m == "LimitsModel"}
+    saf_keys = {k for (m, k) in props if m == "SafetyModel"}
+    assert not lim_keys & saf_keys, lim_keys & saf_keys

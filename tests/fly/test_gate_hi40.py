@@ -56,7 +56,7 @@ def _response(flavor: str) -> VehicleResponse:
 # ---- the takeoff is not the show's vertical speed ------------------------------------------
 def _climb_show(tmp_path: Path) -> Path:
     """Four drones standing on the ground whose first formation is 20 m up: the takeoff climb
-    from z = 0 to 20 m at t = 0 is far faster than ``safety.max_vertical_speed_m_s``, the show
+    from z = 0 to 20 m at t = 0 is far faster than ``safety.allowed_vertical_speed_m_s``, the show
     after it a slow 2 m sideways move."""
     raw = {
         "version": 1, "name": "climb then slide", "drones": 4,
@@ -76,7 +76,7 @@ def _climb_show(tmp_path: Path) -> Path:
 @pytest.mark.parametrize("setpoint", [FULL_STATE, None])
 def test_gate_does_not_count_the_takeoff_climb(tmp_path, flavor, setpoint):
     show = load_show(_climb_show(tmp_path))
-    vmax = show.safety.max_vertical_speed_m_s
+    vmax = show.safety.allowed_vertical_speed_m_s
     # the premise: simulated from the ground, the climb to the first formation is too fast
     ground = fly_simulated(show, start_enu_m=show.initial_enu_m)
     assert ground.max_vertical_speed_m_s > 2.0 * vmax
@@ -117,7 +117,7 @@ def test_hi40_passes_preflight_on_the_default_thresholds():
     """Every check of ``showctl preflight``, the link-loss forecast of both firmwares included
     (nothing ignored)."""
     show = load_show(HI40)
-    assert show.safety.min_distance_m == 3.0 and show.safety.max_vertical_speed_m_s == 2.0
+    assert show.safety.min_distance_m == 3.0 and show.safety.allowed_vertical_speed_m_s == 2.0
     rep = static_checks(show)
     rep.extend(closed_loop_checks(show))
     ll, reports = link_loss_checks(show)

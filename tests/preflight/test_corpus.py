@@ -75,7 +75,9 @@ def test_gains_finding_names_the_slow_decay() -> None:
 @pytest.mark.timeout(60)
 def test_every_corpus_file_is_covered() -> None:
     files = {p.name for p in DATA.glob("*.yaml")}
-    assert files == set(EXPECTED) | {"closing_speed.yaml", "sim_collision.yaml"}
+    # vertical_swap.yaml: the link-loss forecast's show (tests/preflight/test_link_loss_windows.py)
+    assert files == set(EXPECTED) | {"closing_speed.yaml", "sim_collision.yaml",
+                                     "vertical_swap.yaml"}
 
 
 @pytest.mark.timeout(60)

@@ -185,9 +185,9 @@ def test_defaults_are_skybrush_studios() -> None:
     s = SafetySpec()
     assert s.min_distance_m == 3.0
     assert s.max_altitude_m == 150.0
-    assert s.max_horizontal_speed_m_s == 8.0
-    assert s.max_vertical_speed_m_s == 2.0
-    assert s.max_accel_m_s2 == 4.0
+    assert s.allowed_horizontal_speed_m_s == 8.0
+    assert s.allowed_vertical_speed_m_s == 2.0
+    assert s.allowed_accel_m_s2 == 4.0
     assert s.min_nav_altitude_m == 2.5
     assert DT_S == 0.25  # Skybrush samples at 4 fps (and showctl bounds what lies between)
     show = load_show_dict({"version": 1, "drones": 1, "duration_s": 5,
@@ -261,8 +261,8 @@ def test_random_3d_shows_agree_with_dense_truth(seed: int) -> None:
         motions=[{"kind": "sinusoid", "amplitude_m": rng.uniform(0, 1.5, size=(n, 3)).tolist(),
                   "period_s": 4, "phase_deg": rng.uniform(0, 360, n).tolist(), "t_start_s": 2,
                   "t_end_s": 18, "ramp_s": 2}],
-        safety={"max_horizontal_speed_m_s": 4.0, "max_vertical_speed_m_s": 2.0,
-                "max_accel_m_s2": 3.0},
+        safety={"allowed_horizontal_speed_m_s": 4.0, "allowed_vertical_speed_m_s": 2.0,
+                "allowed_accel_m_s2": 3.0},
         controller={"avoidance": {"enabled": False}},
     )
     show = load_show_dict(raw)

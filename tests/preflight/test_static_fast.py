@@ -141,9 +141,9 @@ def _random_show(seed: int) -> tuple[Show, float]:
     safety: dict[str, Any] = {
         "min_distance_m": round(float(rng.uniform(0.4, 3.0)), 3),
         "vehicle_radius_m": 0.1,
-        "max_horizontal_speed_m_s": round(float(rng.uniform(1.0, 8.0)), 3),
-        "max_vertical_speed_m_s": round(float(rng.uniform(0.5, 3.0)), 3),
-        "max_accel_m_s2": round(float(rng.uniform(0.5, 4.0)), 3),
+        "allowed_horizontal_speed_m_s": round(float(rng.uniform(1.0, 8.0)), 3),
+        "allowed_vertical_speed_m_s": round(float(rng.uniform(0.5, 3.0)), 3),
+        "allowed_accel_m_s2": round(float(rng.uniform(0.5, 4.0)), 3),
         "max_altitude_m": round(float(rng.uniform(8, 30)), 3),
         "min_nav_altitude_m": round(float(rng.choice([0.0, rng.uniform(0.5, 5)])), 3),
     }
@@ -246,7 +246,7 @@ def test_a_sparse_show_falls_back_to_the_kd_tree_and_agrees() -> None:
                        {"t": 400.1, "offsets": b}],
         "duration_s": 401,
         "safety": {"min_distance_m": 1.0, "vehicle_radius_m": 0.1, "max_altitude_m": 1000,
-                   "max_horizontal_speed_m_s": 20, "battery_flight_time_s": 2000},
+                   "allowed_horizontal_speed_m_s": 20, "battery_flight_time_s": 2000},
     })
     assert not cell_pairs(np.asarray(a, dtype=float), 3.0)[2]
     ref = _run(show, "exhaustive")

@@ -38,7 +38,8 @@ def test_vehicle_limits_win_where_they_are_lower() -> None:
     eff = limits_of(
         {"max_horizontal_speed_m_s": 5, "max_vertical_speed_m_s": 1.5, "max_accel_m_s2": 3,
          "max_horizontal_accel_m_s2": 2.5, "max_vertical_accel_m_s2": 1},
-        {"max_horizontal_speed_m_s": 7, "max_vertical_speed_m_s": 2, "max_accel_m_s2": 3.5},
+        {"allowed_horizontal_speed_m_s": 7, "allowed_vertical_speed_m_s": 2,
+         "allowed_accel_m_s2": 3.5},
     )
     assert eff.max_horizontal_speed_m_s == 5.0
     assert eff.max_vertical_speed_m_s == 1.5
@@ -52,7 +53,7 @@ def test_vehicle_limits_win_where_they_are_lower() -> None:
 def test_total_speed_caps_both_axes_but_not_the_climb() -> None:
     eff = limits_of(
         {"max_speed_m_s": 1.2, "max_horizontal_speed_m_s": 8, "max_vertical_speed_m_s": 3},
-        {"max_horizontal_speed_m_s": 8, "max_vertical_speed_m_s": 2},
+        {"allowed_horizontal_speed_m_s": 8, "allowed_vertical_speed_m_s": 2},
     )
     assert eff.max_horizontal_speed_m_s == 1.2
     assert eff.max_vertical_speed_m_s == 1.2
@@ -61,7 +62,8 @@ def test_total_speed_caps_both_axes_but_not_the_climb() -> None:
 
 
 def test_axis_accel_above_the_3d_limit_does_not_bind() -> None:
-    eff = limits_of({"max_accel_m_s2": 3, "max_horizontal_accel_m_s2": 6}, {"max_accel_m_s2": 4})
+    eff = limits_of({"max_accel_m_s2": 3, "max_horizontal_accel_m_s2": 6},
+                    {"allowed_accel_m_s2": 4})
     assert eff.max_accel_m_s2 == 3.0
     assert eff.max_horizontal_accel_m_s2 == 3.0
     assert not eff.horizontal_accel_binds

@@ -448,3 +448,21 @@ def test_escape_beyond_unicode_is_an_error_not_a_traceback(tmp_path: Path) -> No
     for esc in ("\\U99999999", "\\U00110000"):
         (msg,) = file_errors(tmp_path, f'version: 1\nname: "{esc}"\n')
         assert msg.startswith("F: YAML error: ") and "expected a valid escape" in msg, msg
+
+
+def test_safety_thresholds_of_earlier_versions_are_refused_with_their_new_names() -> None:
+    # #11: limits.max_* (what the controller commands) and safety.allowed_* (what preflight
+    # allows) no longer share a name; a show written with the old safety names says what to write
+    assert errors_of(safety={"max_vertical_speed_m_s": 2}) == [
+        "<t>: safety.max_vertical_speed_m_s: renamed: write safety.allowed_vertical_speed_m_s "
+        "(what preflight allows; limits.max_vertical_speed_m_s is what the controller may command)"
+    ]
+    assert errors_of(safety={"max_accel_m_s2": 3})[0].startswith(
+        "<t>: safety.max_accel_m_s2: renamed: write safety.allowed_accel_m_s2 ")
+    # the vehicle limits keep their names
+    raw = copy.deepcopy(BASE)
+    raw["limits"] = {"max_vertical_speed_m_s": 1.5}
+    raw["safety"] = {"allowed_vertical_speed_m_s": 2.5}
+    show = load_show_dict(raw, path="<t>")
+    assert show.limits.max_vertical_speed_m_s == 1.5
+    assert show.safety.allowed_vertical_speed_m_s == 2.5
