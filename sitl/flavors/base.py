@@ -309,7 +309,8 @@ class Flavor:
 
     def takeoff_ramp_fraction(self, t: float, t0: np.ndarray, ramp_s: float) -> np.ndarray:
         """Fraction of the takeoff climb speed allowed ``t - t0`` s after the takeoff began."""
-        return np.clip((t - t0) / max(ramp_s, 1e-6), 0.0, 1.0)
+        out: np.ndarray = np.clip((t - t0) / max(ramp_s, 1e-6), 0.0, 1.0)
+        return out
 
     def shape_climb(self, emu: Emulator, t: float, cmd: Command, climb: np.ndarray,
                     takeoff: np.ndarray) -> np.ndarray:
