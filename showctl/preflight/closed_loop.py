@@ -57,7 +57,7 @@ import numpy as np
 from showctl.control.safety import barrier_filter, safety_thresholds
 from showctl.dist import Cluster, run_jobs
 from showctl.preflight.report import CheckId, Finding, PreflightReport
-from showctl.show.limits import effective_limits
+from showctl.show.limits import binding_key, effective_limits
 from showctl.show.model import Show
 from showctl.sim.backend import Setpoints
 from showctl.sim.metrics import step_separation
@@ -403,18 +403,19 @@ def _findings(
                     "m"),
             "min_distance_m",
         )
-    speeds: tuple[tuple[float, tuple[float, int], float, str, WorstKey], ...] = (
+    speeds: tuple[tuple[float, tuple[float, int], float, str, WorstKey, str], ...] = (
         (st.max_horizontal_speed_m_s, st.max_horizontal_speed_at, eff.max_horizontal_speed_m_s,
-         "horizontal speed", "max_horizontal_speed_m_s"),
+         "horizontal speed", "max_horizontal_speed_m_s", "horizontal_speed"),
         (st.max_vertical_speed_m_s, st.max_vertical_speed_at, eff.max_vertical_speed_m_s,
-         "vertical speed", "max_vertical_speed_m_s"),
+         "vertical speed", "max_vertical_speed_m_s", "vertical_speed"),
     )
-    for val, at, limit, what, key in speeds:
+    for val, at, limit, what, key, quantity in speeds:
         if val > limit + 1e-3:
             add(
                 Finding(check("speed"), (at[1] + 1,), at[0], val, limit,
                         f"{where}: drone {at[1] + 1} {what} {val:.3g} m/s at t = {at[0]:.2f} s "
-                        f"(limit {limit:g} m/s)", "m/s"),
+                        f"above the limit {limit:g} m/s of {binding_key(show, quantity)}: "
+                        "raise it or slow the show", "m/s"),
                 key,
             )
     la = eff.max_accel_m_s2
@@ -423,7 +424,8 @@ def _findings(
         add(
             Finding(check("accel"), (i + 1,), t, st.max_accel_m_s2, la,
                     f"{where}: drone {i + 1} commanded {st.max_accel_m_s2:.3g} m/s^2 at "
-                    f"t = {t:.2f} s (limit {la:g} m/s^2)", "m/s^2"),
+                    f"t = {t:.2f} s above the limit {la:g} m/s^2 of "
+                    f"{binding_key(show, 'acceleration')}: raise it or slow the show", "m/s^2"),
             "max_accel_m_s2",
         )
     if av.enabled and th.method != "barrier":  # APF's room; the barrier needs none

@@ -58,3 +58,23 @@ def test_simulated_speed_line_says_vertical_when_the_vertical_speed_failed() -> 
     rep = PreflightReport(show="x", checks=["sim_speed"], findings=[f])
     line = next(c for c in check_lines(rep) if c.check == "sim_speed")
     assert line.text().startswith("simulated max vertical speed 3.28 m/s > 2 m/s")
+
+
+def test_simulated_flight_findings_name_the_key_that_bound() -> None:
+    """The closed loop's speed and acceleration findings name the key to change, as the
+    reference's do: the preflight threshold or the vehicle limit, whichever is lower."""
+    from showctl.preflight.closed_loop import FlightStats, _findings
+
+    st = FlightStats(min_distance_m=6.0, max_vertical_speed_m_s=3.0,
+                     max_vertical_speed_at=(4.0, 1), max_horizontal_speed_m_s=1.0,
+                     max_horizontal_speed_at=(4.0, 0), max_accel_m_s2=5.0,
+                     max_accel_at=(2.0, 0))
+    show = load_show_dict(show_map(CLIMB, 2))
+    msgs = {f.check: f.message for f, _ in _findings(show, st, None, "simulated show")}
+    assert "of safety.allowed_vertical_speed_m_s (the preflight threshold)" in msgs["sim_speed"]
+    assert "vertical speed 3 m/s" in msgs["sim_speed"]
+    # both 4 m/s^2 by default: on a tie the safety key is named
+    assert "of safety.allowed_accel_m_s2 (the preflight threshold)" in msgs["sim_accel"]
+    lowered = load_show_dict(show_map(CLIMB, 2, limits={"max_vertical_speed_m_s": 1.5}))
+    msgs = {f.check: f.message for f, _ in _findings(lowered, st, 3, "trial 3")}
+    assert "of limits.max_vertical_speed_m_s (the vehicle limit)" in msgs["mc_speed"]
