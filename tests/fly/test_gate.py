@@ -149,7 +149,12 @@ def test_ignored_checks_are_recorded_in_the_report(tmp_path):
 def test_barrier_swap_passes_the_gate_and_keeps_rho_min_in_the_truth(flavor):
     """The issue's antipodal swap at 8 m/s and 4 m/s^2 with method: barrier: fly arms (the
     reference findings are superseded), flies the fleet's limits and response, and no pair of the
-    emulator's ground truth comes below rho_min."""
+    emulator's ground truth comes below rho_min.
+
+    ArduCopter may end ``degraded``: not a telemetry artefact but the truth itself, which comes
+    close to rho_min there (1.012 m, 0.90-0.94 m before the measured-state filter dropped the
+    autopilot's lag; since, at speedup 3 with fly's loop late, 1.046, 0.961, 0.901 and 0.099 m
+    in four flights: see docs/architecture.md, *Under loss*). Known open, not papered over."""
     from flyharness import min_true_distance
 
     from showctl.flight.sequence import FlyConfig
