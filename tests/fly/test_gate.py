@@ -154,10 +154,10 @@ def test_barrier_swap_passes_the_gate_and_keeps_rho_min_in_the_truth(flavor):
     ArduCopter may end ``degraded``: not a telemetry artefact but the truth itself, which comes
     close to rho_min there (1.012 m, 0.90-0.94 m before the measured-state filter dropped the
     autopilot's lag; since, at speedup 3 with fly's loop late, 1.046, 0.961, 0.901 and 0.099 m
-    in four flights; on an idle machine 0.917-1.223 m over nine flights at speedup 2 and 3, a
-    third of them below rho_min: see docs/architecture.md, *Under loss*). Known open, not papered
-    over: for ArduCopter the test holds what is true today, that the outcome tells the truth (a
-    pass below rho_min is ``degraded`` naming the pair), not the claim."""
+    in four flights; on an idle machine 0.917-1.223 m over nine flights at speedup 2 and 3,
+    two of them below rho_min, 0.917 and 0.955 m: see docs/architecture.md, *Under loss*). Known
+    open, not papered over: for ArduCopter the test holds what is true today, that the outcome
+    tells the truth (a pass below rho_min is ``degraded`` naming the pair), not the claim."""
     from flyharness import min_true_distance
 
     from showctl.flight.sequence import FlyConfig
