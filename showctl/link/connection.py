@@ -42,6 +42,7 @@ import contextlib
 import errno
 import hashlib
 import math
+import os
 import selectors
 import socket
 import struct
@@ -746,10 +747,11 @@ class Network:
         self._route_key = np.full(256, -2, dtype=np.int64)
         """sysid -> its pinned endpoint's index and address key (:func:`batch.addr_key`), the
         vector path's copy of ``routes``."""
-        self.vector = True
+        self.vector = os.environ.get("SHOWCTL_LINK_PATH", "vector") != "packet"
         """Read UDP endpoints many datagrams per call and check, route and hand them over as
         arrays (:meth:`receive_many`); send packed frames with one call per endpoint. False: one
-        ``recvfrom``/``sendto`` per packet (the previous path, a benchmark baseline)."""
+        ``recvfrom``/``sendto`` per packet (the previous path, a benchmark baseline; also
+        ``SHOWCTL_LINK_PATH=packet`` in the environment)."""
         self.batch_handler: Callable[[RxBatch, float], np.ndarray] | None = None
         """Takes the vector path's authenticated, routed frames as arrays (the fleet); returns
         which it consumed. It consumes all frames of a sysid or none: the rest are handed to
