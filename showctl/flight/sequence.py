@@ -105,6 +105,7 @@ from showctl.link.params import FleetParams
 from showctl.outputs import jsonable
 from showctl.preflight import live_checks
 from showctl.preflight.live import link_loss_report
+from showctl.preflight.report import Finding
 from showctl.show.limits import effective_limits
 from showctl.show.model import Show
 from showctl.sim.backend import Setpoints
@@ -149,6 +150,10 @@ STATUS_EVERY_S = 0.1
 """A :class:`~showctl.flight.events.FlightStatus` is emitted this often while flying, s."""
 FORECAST_MAX_DRONES = 100
 """Fly forecasts a link loss before arming up to this many drones (preflight: any number)."""
+LATE_CHECKS = frozenset({"heartbeat", "position"})
+"""Live-check findings that say only that a vehicle's message is late (waited on before arming)."""
+LATE_SETTLE_S = 5.0
+"""How long the last live check before arming waits for late HEARTBEATs and positions, s."""
 
 
 @dataclass
@@ -560,13 +565,27 @@ class Flight:
         """Snapshots of the assigned vehicles in drone order."""
         return [self.fleet.status(k, self.origin) for k in self.keys]
 
-    def _refuse_from_live_checks(self, keys: Sequence[Key]) -> None:
-        """Raise :class:`RefusalError` with the live checks' findings for ``keys``, if any."""
+    def _live_findings(self, keys: Sequence[Key]) -> list[Finding]:
         statuses = [self.fleet.status(k, self.origin) for k in keys]
         if len(keys) == self.n and self.keys:
-            findings = live_checks(self.show, statuses, np.arange(self.n))
-        else:  # before the assignment: the slot check means nothing yet
-            findings = [f for f in live_checks(self.show, statuses, None) if f.check != "slot"]
+            return live_checks(self.show, statuses, np.arange(self.n))
+        # before the assignment: the slot check means nothing yet
+        return [f for f in live_checks(self.show, statuses, None) if f.check != "slot"]
+
+    def _refuse_from_live_checks(self, keys: Sequence[Key], settle_s: float = 0.0) -> None:
+        """Raise :class:`RefusalError` with the live checks' findings for ``keys``, if any.
+
+        With ``settle_s`` > 0, findings that only say a message is late (a HEARTBEAT or a
+        position older than its bound) are waited on for up to ``settle_s`` s of fleet time
+        while the fleet is polled: on a lossy link a live vehicle's HEARTBEATs are lost in runs
+        (three 1 Hz ones at 20 % loss for one vehicle in 125 every second), and it is heard
+        again within a second or two; a silent vehicle is still refused after the wait."""
+        findings = self._live_findings(keys)
+        end = self.fleet.clock() + settle_s
+        while (findings and all(f.check in LATE_CHECKS for f in findings)
+               and self.fleet.clock() < end):
+            self.fleet.poll(0.05)
+            findings = self._live_findings(keys)
         if findings:
             raise RefusalError(
                 "refusing to arm: " + "; ".join(f.message for f in findings[:20]),
@@ -610,7 +629,7 @@ class Flight:
         end = self.fleet.clock() + 0.5  # fresh states after the simulations (the fleet waited)
         while self.fleet.clock() < end:
             self.fleet.poll(0.02)
-        self._refuse_from_live_checks(self.keys)
+        self._refuse_from_live_checks(self.keys, settle_s=LATE_SETTLE_S)
         lim = gate.show.limits
         self._emit(
             ev.GateChecked(

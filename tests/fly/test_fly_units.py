@@ -101,3 +101,59 @@ def test_steering_climbs_straight_up_near_the_ground():
     v = sp.vel_enu_m_s
     assert v[0, :2].tolist() == [0.0, 0.0] and v[0, 2] == pytest.approx(1.5)
     assert v[1, 0] == pytest.approx(2.0) and v[1, 2] == pytest.approx(1.0)
+
+
+class _Clocked:
+    """A fleet's clock and poll (the poll advances the clock by its timeout)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.polls = 0
+
+    def clock(self) -> float:
+        return self.t
+
+    def poll(self, timeout_s: float = 0.0) -> int:
+        self.t += timeout_s
+        self.polls += 1
+        return 0
+
+    def status(self, key, origin):
+        return key
+
+
+def _live_gate(monkeypatch, findings_after):
+    """A Flight-shaped object whose live checks return ``findings_after(polls)``."""
+    import types
+
+    from showctl.flight import sequence as sq
+
+    fleet = _Clocked()
+    monkeypatch.setattr(sq, "live_checks", lambda show, st, idx: findings_after(fleet.polls))
+    flight = types.SimpleNamespace(fleet=fleet, origin=None, n=2, keys=[(0, 1), (0, 2)],
+                                   show=None)
+    flight._live_findings = types.MethodType(sq.Flight._live_findings, flight)
+    return sq, flight, fleet
+
+
+def test_last_live_check_waits_out_a_late_heartbeat_but_not_a_silent_vehicle(monkeypatch):
+    from showctl.preflight.report import Finding
+
+    late = Finding("heartbeat", (2,), None, 3.4, 3.0, "drone 2 (sysid 2): last heartbeat 3.4 s ago",
+                   "s")
+    # heard again after three polls (0.15 s): armed, no refusal
+    sq, flight, fleet = _live_gate(monkeypatch, lambda k: [late] if k < 3 else [])
+    sq.Flight._refuse_from_live_checks(flight, flight.keys, settle_s=sq.LATE_SETTLE_S)
+    assert fleet.polls == 3
+    # never heard again: refused after the wait, naming the drone
+    sq, flight, fleet = _live_gate(monkeypatch, lambda k: [late])
+    with pytest.raises(sq.RefusalError, match="drone 2 .*last heartbeat") as info:
+        sq.Flight._refuse_from_live_checks(flight, flight.keys, settle_s=sq.LATE_SETTLE_S)
+    assert info.value.checks == ("heartbeat",)
+    assert fleet.t == pytest.approx(sq.LATE_SETTLE_S, abs=0.06)
+    # anything else (here a vehicle off its slot) refuses at once, with no wait
+    slot = Finding("slot", (1,), None, 2.0, 0.5, "drone 1: 2 m from its slot", "m")
+    sq, flight, fleet = _live_gate(monkeypatch, lambda k: [late, slot])
+    with pytest.raises(sq.RefusalError):
+        sq.Flight._refuse_from_live_checks(flight, flight.keys, settle_s=sq.LATE_SETTLE_S)
+    assert fleet.polls == 0
