@@ -71,9 +71,14 @@ LAND_ALT_LOW_M = 10.0
 """Below this height the descent slows (PX4 MPC_LAND_ALT1, ArduCopter LAND_ALT_LOW), m."""
 LAND_SPEED_LOW_M_S = {"px4": 0.7, "ardupilot": 0.5}
 """Final descent (PX4 MPC_LAND_SPEED, ArduCopter LAND_SPEED), m/s."""
-GCS_HEARTBEAT_S = 1.0
-"""fly's ground-station HEARTBEAT period: FS_GCS_TIMEOUT is three of them (one may be lost
-across a reconnect), s."""
+GCS_HEARTBEAT_S = 0.25
+"""fly's ground-station HEARTBEAT period, s: the link's
+:data:`showctl.link.fleet.GCS_HEARTBEAT_PERIOD_S` (restated, not imported: this module plans and
+opens no sockets; a test holds the two equal)."""
+GCS_FAILSAFE_MIN_S = 3.0
+"""The shortest FS_GCS_TIMEOUT fly sets, s: twelve HEARTBEAT periods, so that neither a lossy link
+(all twelve lost in a row: 0.2^12 at 20 % loss) nor a short TCP drop and its reconnect (which
+may swallow one or two) looks like a lost ground station."""
 RTL_MARGIN_M = 0.5
 """The layered return keeps this much more than ``safety.min_distance_m`` (tracking error), m."""
 RTL_CLIMB_MARGIN_M = 1.0
@@ -268,10 +273,10 @@ def firmware_parameters(
         out = {
             "GUID_TIMEOUT": policy.timeout_s,
             "FS_GCS_ENABLE": 1.0 if rtl else 5.0,
-            # three HEARTBEAT periods, not two: a short TCP drop (0.4 s) and its reconnect can
-            # swallow one of fly's 1 Hz HEARTBEATs, a 2 s gap that two periods would take for a
-            # lost ground station (the GCS failsafe fired on a link that was back)
-            "FS_GCS_TIMEOUT": max(policy.timeout_s, 3.0 * GCS_HEARTBEAT_S),
+            # GCS_FAILSAFE_MIN_S at least: a short TCP drop and its reconnect, or a lossy link,
+            # must not look like a lost ground station (the GCS failsafe fired on a link that
+            # was back, and at 1 Hz HEARTBEATs on a 20 % lossy one)
+            "FS_GCS_TIMEOUT": max(policy.timeout_s, GCS_FAILSAFE_MIN_S),
         }
         if rtl and rtl_altitude_m is not None:
             out |= {"RTL_ALT": float(round(rtl_altitude_m * 100.0)), "RTL_CLIMB_MIN": 0.0,

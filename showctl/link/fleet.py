@@ -75,6 +75,13 @@ DECODE_IDS: set[int] = {
 }
 """Messages the fleet decodes; others are counted and logged only."""
 
+GCS_HEARTBEAT_PERIOD_S = 0.25
+"""Period of fly's ground-station HEARTBEAT to every vehicle, s. ArduCopter's GCS failsafe counts
+only HEARTBEATs from the ground station toward FS_GCS_TIMEOUT (3 s as fly sets it): at 1 Hz a
+20 % lossy link drops all three of a window for a vehicle with probability 0.2^3 every second,
+about eight spurious failsafes in a 12-vehicle flight (measured: the vehicles returned during
+takeoff); at 4 Hz it takes twelve in a row (0.2^12 = 4e-9). The cost is one small datagram per
+vehicle every 0.25 s (4000/s at 1000 vehicles, next to 20000 setpoints)."""
 _OFFSET_PAIR_S = 0.3
 
 _LPN_DTYPE = payload_dtype(mav.MAVLink_local_position_ned_message)
@@ -236,7 +243,8 @@ class Fleet:
     def poll(self, timeout_s: float = 0.0) -> int:
         """Read every socket dry (waiting up to ``timeout_s`` for the first packet).
 
-        Returns the number of packets read. Also sends our 1 Hz GCS HEARTBEAT.
+        Returns the number of packets read. Also sends our GCS HEARTBEAT every
+        :data:`GCS_HEARTBEAT_PERIOD_S`.
         """
         n = 0
         try:
@@ -256,7 +264,7 @@ class Fleet:
             n += net.receive_many(eps, self._handler(net, now), now)
         for net in self.networks:
             net.maintain(now)
-        if now - self._last_hb_sent >= 1.0:
+        if now - self._last_hb_sent >= GCS_HEARTBEAT_PERIOD_S:
             self._last_hb_sent = now
             hb = msgs.gcs_heartbeat()
             rec = np.array([tuple(getattr(hb, f) for f in hb.ordered_fieldnames)],

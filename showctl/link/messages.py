@@ -306,7 +306,8 @@ def led_control(
 
 
 def gcs_heartbeat() -> mav.MAVLink_heartbeat_message:
-    """Our 1 Hz HEARTBEAT (type GCS, autopilot INVALID), so autopilots see a live GCS."""
+    """Our HEARTBEAT (type GCS, autopilot INVALID), so autopilots see a live GCS (sent every
+    :data:`showctl.link.fleet.GCS_HEARTBEAT_PERIOD_S`)."""
     return mav.MAVLink_heartbeat_message(
         mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE, 3
     )

@@ -5,10 +5,10 @@ keeps every pair at least rho_min apart.
 The emulator runs at speedup 2 to keep the wall time down; its loss is per packet (faithful at any
 speedup) and its latency is wall-clock, so it is set to 25 ms of wall time: 50 ms of show time.
 
-The show's link-loss timeout is 10 s here: ArduCopter's GCS failsafe acts after FS_GCS_TIMEOUT s
-without a ground-station HEARTBEAT, and fly sets it to three of its 1 Hz HEARTBEATs (3 s), which
-20 % loss drops all three of with probability 0.2^3 per second per vehicle: about 8 times in a
-12-vehicle flight (the vehicles RTL during takeoff, measured). With 10 s it is 0.2^10.
+The show keeps its own link-loss policy (rtl, 1 s): ArduCopter's GCS failsafe acts after
+FS_GCS_TIMEOUT (3 s) without a ground-station HEARTBEAT, and fly sends one every 0.25 s, so 20 %
+loss would have to drop twelve in a row (0.2^12). At 1 Hz it dropped all three of a window about
+eight times a 12-vehicle flight, and the vehicles returned to launch during takeoff.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import yaml
 from flyharness import fly_sitl, min_true_distance
 
 from showctl.flight import events as ev
@@ -30,19 +29,14 @@ LATENCY_SHOW_S = 0.05
 
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
-def test_lossy_barrier_swap_keeps_rho_min_in_the_truth(flavor, tmp_path):
+def test_lossy_barrier_swap_keeps_rho_min_in_the_truth(flavor):
     from sitl import FaultConfig
-
-    raw = yaml.safe_load(BARRIER.read_text())
-    raw["safety"]["link_loss"] = {"action": "rtl", "timeout_s": 10.0}
-    show = tmp_path / "antipodal_12_barrier_lossy_link.yaml"
-    show.write_text(yaml.safe_dump(raw))
 
     faults = FaultConfig(loss_up=0.2, loss_down=0.2,
                          latency_ms=1000.0 * LATENCY_SHOW_S / SPEEDUP)
     # a ground-station loss mid-swap is past every firmware policy (the link-loss forecast
     # says so): named to fly anyway, as in the lossless test
-    run = fly_sitl(show, flavor=flavor, speedup=SPEEDUP, faults=faults,
+    run = fly_sitl(BARRIER, flavor=flavor, speedup=SPEEDUP, faults=faults,
                    config=FlyConfig(ignore_checks=("link_loss",)))
     assert run.report is not None, run.error
     assert run.of(ev.ShowStarted), run.error  # armed and flew: the gate passed under loss

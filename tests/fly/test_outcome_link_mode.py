@@ -284,7 +284,7 @@ then truly fail safe, and the outcome must say so."""
 def _extras(rep: dict[str, Any], expected: set[tuple[str, int]]) -> list[dict[str, Any]]:
     """Reasons beyond ``expected``, each asserted to be a vehicle's own failsafe reported
     truthfully: ``mode_lost`` to a landing mode after fly's loop stalled (or, for sysid 1 over
-    the relay, after its link dropped: ArduCopter's FS_GCS_TIMEOUT is 3 s, three of fly's 1 Hz
+    the relay, after its link dropped: ArduCopter's FS_GCS_TIMEOUT is 3 s, twelve of fly's 4 Hz
     HEARTBEATs, one re-sent at the first poll after a reconnect), or ``stale`` in such a stall."""
     extra = [r for r in rep["reasons"] if (r["kind"], r["sysid"]) not in expected]
     for r in extra:

@@ -1,10 +1,11 @@
 """fly's ground-station HEARTBEAT across a TCP reconnect, and the GCS failsafe timeout.
 
 ArduCopter's GCS failsafe fires after FS_GCS_TIMEOUT s without a ground-station HEARTBEAT. A short
-TCP drop can swallow one of fly's 1 Hz HEARTBEATs: the fleet sends one at once on the reconnect,
-and FS_GCS_TIMEOUT is three HEARTBEAT periods, so a drop the link recovers from never looks like
-a lost ground station. A scripted ArduCopter on a real loopback TCP socket, the fleet's clock
-injected (the reconnect backoff and the HEARTBEAT period both read it).
+TCP drop can swallow one or two of fly's HEARTBEATs: the fleet sends one at once on the
+reconnect, and FS_GCS_TIMEOUT is twelve HEARTBEAT periods (3 s at 4 Hz), so a drop the link
+recovers from never looks like a lost ground station. A scripted ArduCopter on a real loopback
+TCP socket, the fleet's clock injected (the reconnect backoff and the HEARTBEAT period both read
+it).
 """
 
 from __future__ import annotations
@@ -15,9 +16,14 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from showctl.flight.failsafe import GCS_HEARTBEAT_S, LinkLossPolicy, firmware_parameters
+from showctl.flight.failsafe import (
+    GCS_FAILSAFE_MIN_S,
+    GCS_HEARTBEAT_S,
+    LinkLossPolicy,
+    firmware_parameters,
+)
 from showctl.link.connection import EndpointSpec, Network
-from showctl.link.fleet import Fleet
+from showctl.link.fleet import GCS_HEARTBEAT_PERIOD_S, Fleet
 
 
 def _gcs_heartbeats(conn: socket.socket, parser: mav.MAVLink) -> int:
@@ -35,10 +41,12 @@ def _gcs_heartbeats(conn: socket.socket, parser: mav.MAVLink) -> int:
                 n += 1
 
 
-def test_ardupilot_gcs_timeout_is_three_heartbeat_periods() -> None:
+def test_ardupilot_gcs_timeout_is_twelve_heartbeat_periods() -> None:
+    assert GCS_HEARTBEAT_S == GCS_HEARTBEAT_PERIOD_S  # what the forecast assumes is what is sent
+    assert GCS_FAILSAFE_MIN_S >= 12 * GCS_HEARTBEAT_S  # 0.2^12 at 20 % loss each way
     for action in ("land", "rtl"):
         p = firmware_parameters("ardupilot", LinkLossPolicy(action=action, timeout_s=1.0))
-        assert p["FS_GCS_TIMEOUT"] == pytest.approx(3.0 * GCS_HEARTBEAT_S)
+        assert p["FS_GCS_TIMEOUT"] == pytest.approx(GCS_FAILSAFE_MIN_S)
     long = firmware_parameters("ardupilot", LinkLossPolicy(action="rtl", timeout_s=5.0))
     assert long["FS_GCS_TIMEOUT"] == pytest.approx(5.0)
 
@@ -73,14 +81,14 @@ def test_heartbeat_goes_out_at_once_after_a_tcp_reconnect() -> None:
                 now[0] += GCS_HEARTBEAT_S
         assert got >= 1 and (0, 1) in fleet.vehicles
         sent_at = now[0]
-        # 0.3 s after that HEARTBEAT the vehicle's end drops the connection; fly reconnects
-        now[0] += 0.3
+        # 0.3 periods after that HEARTBEAT the vehicle's end drops the connection; fly reconnects
+        now[0] += 0.3 * GCS_HEARTBEAT_S
         conn.close()
         server.setblocking(False)
         new: socket.socket | None = None
         deadline = time.monotonic() + 5.0
         while new is None and time.monotonic() < deadline:
-            now[0] += 0.01
+            now[0] += 0.002
             fleet.poll(0.01)
             try:
                 new, _ = server.accept()
@@ -96,7 +104,7 @@ def test_heartbeat_goes_out_at_once_after_a_tcp_reconnect() -> None:
         while not got and time.monotonic() < deadline:  # the clock stands still: no period ends
             fleet.poll(0.02)
             got = _gcs_heartbeats(new, parser)
-        assert got >= 1, "no HEARTBEAT on the reopened link before the 1 s period ended"
+        assert got >= 1, "no HEARTBEAT on the reopened link before the period ended"
         assert any(n.kind == "reopened" for n in fleet.link_notes)
     finally:
         fleet.close()
