@@ -311,6 +311,10 @@ def request_telemetry(
     that refuses SET_MESSAGE_INTERVAL gets its autopilot's fallback request (ArduPilot:
     REQUEST_DATA_STREAM).
     """
+    # SET_MESSAGE_INTERVAL is idempotent: retried more than other commands, since a stream
+    # never asked for is a vehicle refused later (at 20 % loss each way an attempt goes
+    # unanswered 36 % of the time: four attempts left one stream in 60 unasked, nine one in 10^4)
+    retry = CommandRetry(retry.timeout_s, max(retry.retries, TELEMETRY_RETRIES))
     refused: set[Key] = set()
     groups: dict[str, list[Key]] = {}
     for k in keys:
@@ -339,8 +343,15 @@ def request_telemetry(
     for k in sorted(refused):
         if fleet.request_fallback_telemetry(k, rate_hz):
             emit(LOGGER, TelemetryFallback(fleet.vehicles[k].name()))
+            for _ in range(FALLBACK_REPEATS - 1):  # unacknowledged: sent again, idempotent
+                fleet.poll(0.05)
+                fleet.request_fallback_telemetry(k, rate_hz)
 
 
+TELEMETRY_RETRIES = 8
+"""Re-sends of each SET_MESSAGE_INTERVAL at least (whatever the commands' retry count)."""
+FALLBACK_REPEATS = 3
+"""How often the unacknowledged fallback stream request (ArduPilot REQUEST_DATA_STREAM) is sent."""
 SURVEY_RATE_HZ = 20.0
 """Position rate asked for while surveying, Hz (fly's default loop rate)."""
 

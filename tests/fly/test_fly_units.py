@@ -157,3 +157,64 @@ def test_last_live_check_waits_out_a_late_heartbeat_but_not_a_silent_vehicle(mon
     with pytest.raises(sq.RefusalError):
         sq.Flight._refuse_from_live_checks(flight, flight.keys, settle_s=sq.LATE_SETTLE_S)
     assert fleet.polls == 0
+
+
+class _LossyStreams:
+    """A fleet whose vehicles answer SET_MESSAGE_INTERVAL only from attempt ``answer_from``
+    (the earlier attempts lost), and never when ``answer_from`` is None."""
+
+    def __init__(self, answer_from: dict[int, int | None]) -> None:
+        import types
+
+        from pymavlink.dialects.v20 import ardupilotmega as mav
+
+        from showctl.link.autopilots.registry import autopilot_for
+
+        ap = autopilot_for(mav.MAV_AUTOPILOT_ARDUPILOTMEGA)
+        self.t = 0.0
+        self.answer_from = answer_from
+        self.vehicles = {(0, s): types.SimpleNamespace(autopilot=ap, acks={}, name=lambda: "v")
+                         for s in answer_from}
+        self.fallbacks: dict[tuple[int, int], int] = {}
+        self.asked: dict[tuple[int, int], set[int]] = {}
+
+    def clock(self) -> float:
+        return self.t
+
+    def poll(self, timeout_s: float = 0.0) -> int:
+        self.t += max(timeout_s, 0.01)
+        return 0
+
+    def set_message_interval(self, key, message_id, rate_hz, confirmation=0):
+        from pymavlink.dialects.v20 import ardupilotmega as mav
+
+        first = self.answer_from[key[1]]
+        if rate_hz > 0 and first is not None and confirmation >= first:
+            self.asked.setdefault(key, set()).add(message_id)
+            self.vehicles[key].acks[mav.MAV_CMD_SET_MESSAGE_INTERVAL] = (
+                mav.MAV_RESULT_ACCEPTED, self.t)
+
+    def request_fallback_telemetry(self, key, loop_rate_hz):
+        self.fallbacks[key] = self.fallbacks.get(key, 0) + 1
+        return True
+
+
+def test_telemetry_requests_outlast_a_lossy_link_and_repeat_the_fallback():
+    """Every stream is asked until acknowledged (at 20 % loss each way an attempt goes
+    unanswered 36 % of the time), whatever the commands' own retry count; a vehicle that never
+    answers gets the unacknowledged fallback request three times."""
+    from showctl.flight.discovery import (
+        FALLBACK_REPEATS,
+        TELEMETRY_RETRIES,
+        CommandRetry,
+        request_telemetry,
+    )
+
+    fleet = _LossyStreams({1: 0, 2: 6, 3: None})
+    keys = sorted(fleet.vehicles)
+    wanted = {r.message_id for r in fleet.vehicles[keys[0]].autopilot.telemetry(20.0)
+              if r.rate_hz > 0}
+    request_telemetry(fleet, keys, 20.0, CommandRetry(timeout_s=0.05, retries=3))
+    assert TELEMETRY_RETRIES >= 6
+    assert fleet.asked[(0, 1)] == wanted and fleet.asked[(0, 2)] == wanted  # the 7th try got it
+    assert fleet.fallbacks == {(0, 3): FALLBACK_REPEATS}
