@@ -76,12 +76,17 @@ DECODE_IDS: set[int] = {
 """Messages the fleet decodes; others are counted and logged only."""
 
 GCS_HEARTBEAT_PERIOD_S = 0.25
-"""Period of fly's ground-station HEARTBEAT to every vehicle, s. ArduCopter's GCS failsafe counts
-only HEARTBEATs from the ground station toward FS_GCS_TIMEOUT (3 s as fly sets it): at 1 Hz a
-20 % lossy link drops all three of a window for a vehicle with probability 0.2^3 every second,
-about eight spurious failsafes in a 12-vehicle flight (measured: the vehicles returned during
-takeoff); at 4 Hz it takes twelve in a row (0.2^12 = 4e-9). The cost is one small datagram per
-vehicle every 0.25 s (4000/s at 1000 vehicles, next to 20000 setpoints)."""
+"""Period of fly's ground-station HEARTBEAT to a vehicle whose autopilot has
+``fast_gcs_heartbeat`` (ArduCopter), s. ArduCopter's GCS failsafe counts only HEARTBEATs from the
+ground station toward FS_GCS_TIMEOUT (3 s as fly sets it): at 1 Hz a 20 % lossy link drops all
+three of a window for a vehicle with probability 0.2^3 every second, about eight spurious
+failsafes in a 12-vehicle flight (measured: the vehicles returned during takeoff); at 4 Hz it
+takes twelve in a row (0.2^12 = 4e-9). The others (PX4: its link-loss failsafe fly sets is the
+setpoint stream's, COM_OF_LOSS_T) get one every :data:`GCS_HEARTBEAT_SLOW_EVERY` periods, 1 Hz:
+at 4 Hz to 1000 PX4 vehicles the emulator's one core fell behind and no drone settled on its
+start (1 Hz: completed, loop period p99 59 ms, idle machine)."""
+GCS_HEARTBEAT_SLOW_EVERY = 4
+"""Every this many HEARTBEAT periods the ground-station HEARTBEAT goes to every vehicle (1 Hz)."""
 _OFFSET_PAIR_S = 0.3
 
 _LPN_DTYPE = payload_dtype(mav.MAVLink_local_position_ned_message)
@@ -226,6 +231,8 @@ class Fleet:
         self._offsets_version = 0
         self._rows_cache: tuple[Any, ...] | None = None
         self._last_hb_sent = -np.inf
+        self._hb_count = 0
+        """GCS HEARTBEAT rounds sent; every :data:`GCS_HEARTBEAT_SLOW_EVERY` th goes to all."""
         self.on_text: Callable[[Vehicle, StatusText], None] | None = None
         """Called for every STATUSTEXT (fly prints PreArm/Arm reasons)."""
         self.on_refusal: Callable[[Vehicle, int, int], None] | None = None
@@ -265,13 +272,16 @@ class Fleet:
         for net in self.networks:
             net.maintain(now)
         if now - self._last_hb_sent >= GCS_HEARTBEAT_PERIOD_S:
+            every = self._hb_count % GCS_HEARTBEAT_SLOW_EVERY == 0
+            self._hb_count += 1
             self._last_hb_sent = now
             hb = msgs.gcs_heartbeat()
             rec = np.array([tuple(getattr(hb, f) for f in hb.ordered_fieldnames)],
                            dtype=payload_dtype(type(hb)))  # fmt: skip
             by_net: dict[int, list[int]] = {}
-            for net_index, sysid in self.vehicles:
-                by_net.setdefault(net_index, []).append(sysid)
+            for (net_index, sysid), v in self.vehicles.items():
+                if every or v.autopilot.fast_gcs_heartbeat:
+                    by_net.setdefault(net_index, []).append(sysid)
             for net_index, sysids in by_net.items():  # the same bytes as one send each
                 self.networks[net_index].send_records(
                     sysids, type(hb), np.repeat(rec, len(sysids))
@@ -311,6 +321,7 @@ class Fleet:
 
     def _reopened(self, net: Network, endpoint: str) -> None:
         self._last_hb_sent = -np.inf  # a HEARTBEAT at the next poll: the drop may have eaten one
+        self._hb_count = 0  # to every vehicle
         self._note(LinkNote("reopened", endpoint, endpoint, ""))
 
     def flush_logs(self) -> None:

@@ -166,3 +166,43 @@ def test_telemetry_decoded_with_struct_has_pymavlink_fields():
     finally:
         net.close()
         veh.sock.close()
+
+
+@pytest.mark.timeout(20)
+def test_gcs_heartbeat_is_4_hz_to_ardupilot_and_1_hz_to_px4():
+    """ArduCopter's GCS failsafe counts only the ground station's HEARTBEATs (FS_GCS_TIMEOUT is
+    twelve 0.25 s periods); PX4 gets 1 Hz (its failsafe fly sets is the setpoint stream's)."""
+    from showctl.link.fleet import GCS_HEARTBEAT_PERIOD_S, GCS_HEARTBEAT_SLOW_EVERY
+
+    port = _free_udp_port()
+    now = [0.0]
+    fleet = Fleet([Network(0, [EndpointSpec("udp", "127.0.0.1", port)])], clock=lambda: now[0])
+    copter, px4 = _Vehicles(port, 2), _Vehicles(port, 2)  # sysid 1 and sysid 2, own sockets
+    copter.send(1, mav.MAVLink_heartbeat_message(2, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3, 3))
+    px4.send(2, mav.MAVLink_heartbeat_message(2, mav.MAV_AUTOPILOT_PX4, 0, 0, 3, 3))
+    try:
+        end = time.monotonic() + 3.0
+        while len(fleet.vehicles) < 2 and time.monotonic() < end:
+            fleet.poll(0.02)
+        assert {v.autopilot.name for v in fleet.vehicles.values()} == {"ardupilot", "px4"}
+        for _ in range(4 * GCS_HEARTBEAT_SLOW_EVERY):  # four seconds of the fleet's clock
+            now[0] += GCS_HEARTBEAT_PERIOD_S
+            fleet.poll(0.0)
+
+        def gcs_heartbeats(v: _Vehicles) -> int:
+            v.sock.settimeout(0.2)
+            parser, n = mav.MAVLink(None), 0
+            try:
+                while True:
+                    for m in parser.parse_buffer(v.sock.recvfrom(4096)[0]) or []:
+                        n += m.get_type() == "HEARTBEAT" and m.type == mav.MAV_TYPE_GCS
+            except TimeoutError:
+                return n
+
+        # the first poll's round went to both; then 16 more rounds: 4 Hz and 1 Hz
+        assert gcs_heartbeats(copter) == 4 * GCS_HEARTBEAT_SLOW_EVERY + 1
+        assert gcs_heartbeats(px4) == 4 + 1
+    finally:
+        copter.sock.close()
+        px4.sock.close()
+        fleet.close()

@@ -38,6 +38,7 @@ class ArduCopter(Autopilot):
     """ArduPilot Copter (see the module docstring)."""
 
     name = "ardupilot"
+    fast_gcs_heartbeat = True  # FS_GCS_TIMEOUT counts the ground station's HEARTBEATs only
     modes: ClassVar[dict[int, str]] = {
         mav.COPTER_MODE_STABILIZE: "STABILIZE",
         mav.COPTER_MODE_ACRO: "ACRO",

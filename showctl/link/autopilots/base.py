@@ -117,6 +117,10 @@ class Autopilot(ABC):
     """Parameters that bound the vehicle's motion (read by :meth:`limits_from_parameters`)."""
     prearm_prefixes: ClassVar[tuple[str, ...]] = ("PreArm", "Arm", "Failsafe")
     """STATUSTEXT prefixes that explain a refused arming or a failsafe."""
+    fast_gcs_heartbeat: ClassVar[bool] = False
+    """The vehicle gets fly's ground-station HEARTBEAT every
+    :data:`showctl.link.fleet.GCS_HEARTBEAT_PERIOD_S` (its GCS failsafe counts only those), not
+    at 1 Hz."""
     response_lag_s: ClassVar[float] = 0.3
     """How late the vehicle's position follows a full-state setpoint (position + velocity +
     acceleration, type_mask 3072), s: ``--setpoint full-state`` streams the commanded state
