@@ -24,7 +24,7 @@ ARM = mavc.MAV_CMD_COMPONENT_ARM_DISARM
 SET_MODE = mavc.MAV_CMD_DO_SET_MODE
 CUSTOM = mavc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 N = 3
-SPEEDUP = 3.0  # COM_OF_LOSS_T 1 s sim = 0.33 s wall: a loaded machine must not trip it early
+SPEEDUP = 2.0  # COM_OF_LOSS_T 1 s sim = 0.5 s wall: a loaded machine must not trip it early
 NORTH_M = 5.0  # the vehicles fly this far north of home before the link dies
 ALT_M = 5.0
 
