@@ -243,8 +243,7 @@ def filter_replay(show: Any, steps: int, dt: float, reps: int) -> dict[str, floa
     """The barrier filter alone: the inputs it gets in ``steps`` ticks of the show's loop,
     replayed through the numpy filter and the compiled one (fresh state each, best of
     ``reps``); wall and thread CPU time per drone-step, and the largest command difference."""
-    from showctl.control.safety import BarrierFilter
-    from showctl.control.safety import CompiledBarrierFilter
+    from showctl.control.safety import BarrierFilter, CompiledBarrierFilter
 
     rec: list[tuple[Any, ...]] = []
 
