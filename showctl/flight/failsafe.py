@@ -1019,7 +1019,7 @@ def apply_failsafe(
 ) -> list[FailsafeCheck]:
     """Set every vehicle's failsafe parameters (PARAM_SET), read them back, and compare.
 
-    ``params`` is an installed :class:`showctl.flight.gate.FleetParams`; ``keys``, ``autopilots``
+    ``params`` is an installed :class:`showctl.link.params.FleetParams`; ``keys``, ``autopilots``
     and ``names`` are per drone, in show drone order (so is ``rtl``, the layered return).
     """
     if rtl is not None and not isinstance(rtl, RtlPlan):

@@ -55,9 +55,7 @@ from showctl.control.safety import SafetyThresholds, safety_thresholds
 from showctl.errors import UsageError
 from showctl.link.fleet import Key
 from showctl.link.messages import FULL_STATE
-from showctl.link.params import FleetParams as FleetParams  # also the old import path
-from showctl.link.params import decode_param as decode_param  # the old import path (tests)
-from showctl.link.params import encode_param as encode_param
+from showctl.link.params import FleetParams
 from showctl.preflight.checks import static_checks
 from showctl.preflight.closed_loop import closed_loop_checks
 from showctl.preflight.report import CHECK_IDS, Finding

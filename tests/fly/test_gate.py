@@ -18,13 +18,12 @@ from showctl.errors import SafetyError, UsageError
 from showctl.flight import events as ev
 from showctl.flight.gate import (
     FleetLimits,
-    decode_param,
-    encode_param,
     gate_checks,
     parse_ignore_checks,
     show_with_limits,
     superseded,
 )
+from showctl.link.params import decode_param, encode_param
 from showctl.preflight import Finding
 from showctl.show import load_show
 

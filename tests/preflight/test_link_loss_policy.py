@@ -29,7 +29,7 @@ from showctl.preflight.live import (
 from showctl.show import load_show
 
 if TYPE_CHECKING:
-    from showctl.flight.gate import FleetParams
+    from showctl.link.params import FleetParams
 
 ROOT = Path(__file__).resolve().parents[2]
 TRIANGLE = ROOT / "shows" / "paper_triangle.yaml"
